@@ -474,7 +474,12 @@ def _plt() -> Any:
 
 
 def _check_resume(path: Any, name: str, params: dict[str, Any]) -> dict[str, Any] | None:
-    """A completed case file of the same parameters, or None (rank 0 only)."""
+    """The case record ``path/cases/name.json`` of the same parameters, or None (rank 0 only).
+
+    None when there is no record, or it is incomplete and saved no state to continue from. A
+    complete record is kept; an incomplete one carries ``resume`` (where the state of its last
+    converged mark is). A record of other parameters is an InputError.
+    """
     import json
 
     from spinefem.errors import InputError
@@ -483,12 +488,34 @@ def _check_resume(path: Any, name: str, params: dict[str, Any]) -> dict[str, Any
     if not case.exists():
         return None
     data = json.loads(case.read_text())
-    if not data.get("complete"):
-        return None
     if data.get("params") != params:
-        raise InputError(f"--resume: {case} was run with other options ({data.get('params')}); "
-                         "use another --out or --force")
+        stored = data.get("params") or {}
+        differ = sorted(k for k in {*stored, *params} if stored.get(k) != params.get(k))
+        raise InputError(f"--resume: {case} was run with other options "
+                         f"({', '.join(f'{k} = {stored.get(k)!r}' for k in differ)}); "
+                         "use another --out, or --force to start again")
+    if not data.get("complete") and not data.get("resume"):
+        return None
     return data
+
+
+def _snapshot_arrays(snap: Snapshot) -> dict[str, np.ndarray]:
+    """A Snapshot as named arrays (its radial values are this rank's), for a saved state."""
+    out = {f"radial {lv}": np.asarray(v) for lv, v in snap.radial.items()}
+    out.update({f"q {b}": np.asarray(v) for b, v in snap.q.items()})
+    out.update({f"height {lv}": np.array(h) for lv, h in snap.height_mm.items()})
+    return out
+
+
+def _snapshot_from(arrays: dict[str, np.ndarray]) -> Snapshot:
+    """The inverse of :func:`_snapshot_arrays`."""
+    parts: dict[str, dict[str, Any]] = {"radial": {}, "q": {}, "height": {}}
+    for key, value in arrays.items():
+        kind, name = key.split(" ", 1)
+        parts[kind][name] = value
+    return Snapshot(q={k: np.array(v, dtype=float) for k, v in parts["q"].items()},
+                    radial={k: np.array(v, dtype=float) for k, v in parts["radial"].items()},
+                    height_mm={k: float(v) for k, v in parts["height"].items()})
 
 
 @dataclass
@@ -540,60 +567,131 @@ class CompressionStudy:
             marks.add(ADAMS_FORCE_N / self.force_N)
         return sorted(marks)
 
-    def _run_case(self, comm: MPI.Comm, path: Any = None) -> dict[str, Any]:
+    def _run_case(self, comm: MPI.Comm, path: Any = None,
+                  partial: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Swell, compress, measure (collective on ``comm``).
+
+        With ``path``, the case record ``path/cases/compression.json`` is rewritten after every
+        increment, and at each converged mark (after the swelling pre-step, then at every ramp
+        point of :meth:`marks`) the model state and the swollen reference snapshot are saved to
+        ``path/cases/compression.state<k>`` (the record says which). ``partial``: such a record
+        of an interrupted run; the study continues from its last saved mark.
+        """
         import time
 
         from spinefem.outputs import atomic_write_json
         from spinefem.segment import Segment
+        from spinefem.study import load_mark_state, remove_states, save_mark_state
 
         start = time.perf_counter()
         seg = Segment(self.config, segment=self.segment, stage=self.stage, comm=comm,
                       refine=self.refine)
         meas = DiscMeasures(seg, path_points=self.path_points)
-        unswollen = meas.snapshot()
-        seg.swell(self.swelling_dT)
-        ref = meas.snapshot()
-        swelling = {"idp_MPa": seg.nucleus_pressure(),
-                    "height_gain_mm": {k: -v for k, v in meas.height_loss_mm(unswollen).items()},
-                    "bulge_mm": {lv: {s: v["mean"] for s, v in d.items()}
-                                 for lv, d in meas.bulge_mm(unswollen).items()},
-                    "nucleus_stress": meas.nucleus_stress()}
-        rows = [{"force_N": 0.0, "iterations": 0, "idp_MPa": swelling["idp_MPa"],
-                 "height_loss_mm": {lv: 0.0 for lv in seg.levels}}]
-        its0 = seg.solver.total_iterations
+        cases = None if path is None else path / "cases"
+        marks = self.marks()
+        # where the state of the last saved mark is: {"state_dir", "mark", "n_rows", ...}
+        saved: dict[str, Any] = {}
+        resume = None
+        arrays = None
+        if partial is not None and cases is not None:
+            info = partial["resume"]
+            arrays = load_mark_state(seg, cases / info["state_dir"], extra=True)
+            if arrays is None and comm.rank == 0:
+                log.info("compression: the saved state does not fit this run (another number "
+                         "of ranks?); the study starts again")
+        if arrays is not None:
+            ref = _snapshot_from(arrays)
+            swelling = partial["swelling"]
+            rows = list(partial["increments"][: info["n_rows"]])
+            saved = dict(info)
+            if info["mark"] > 0:
+                resume = {**info["progress"], "load_factor": seg.solver.load_factor}
+            if comm.rank == 0:
+                log.info("compression: continuing from %s (%d increments kept)",
+                         f"mark {info['mark']}, {rows[-1]['force_N']:g} N" if info["mark"]
+                         else "the swollen state", len(rows) - 1)
+        else:
+            unswollen = meas.snapshot()
+            seg.swell(self.swelling_dT)
+            ref = meas.snapshot()
+            swelling = {"idp_MPa": seg.nucleus_pressure(),
+                        "height_gain_mm": {k: -v for k, v in
+                                           meas.height_loss_mm(unswollen).items()},
+                        "bulge_mm": {lv: {s: v["mean"] for s, v in d.items()}
+                                     for lv, d in meas.bulge_mm(unswollen).items()},
+                        "nucleus_stress": meas.nucleus_stress()}
+            rows = [{"force_N": 0.0, "iterations": 0, "idp_MPa": swelling["idp_MPa"],
+                     "height_loss_mm": {lv: 0.0 for lv in seg.levels}}]
+        its0 = seg.solver.total_iterations - int(saved.get("newton_iterations", 0))
+
+        def write(complete: bool = False) -> None:
+            if cases is not None and comm.rank == 0:  # progress of a long run, kept on failure
+                atomic_write_json(cases / "compression.json",
+                                  {"complete": complete, "params": self.params,
+                                   "increments": rows, "swelling": swelling,
+                                   "seconds": time.perf_counter() - start,
+                                   "resume": dict(saved) or None})
+
+        def save(mark: int) -> None:
+            if cases is None:
+                return
+            name = f"compression.state{mark}"
+            save_mark_state(seg, cases / name, extra=_snapshot_arrays(ref))
+            saved.update(state_dir=name, mark=mark, n_rows=len(rows),
+                         newton_iterations=seg.solver.total_iterations - its0,
+                         progress=dict(seg.progress))
+            write()
+            if comm.rank == 0:
+                remove_states(cases, "compression", keep=name)
+            self._after_mark(mark)
 
         def record(state: Any) -> None:
             rows.append({"force_N": state.load, "iterations": state.iterations,
                          "idp_MPa": state.idp_MPa, "height_loss_mm": meas.height_loss_mm(ref)})
-            if path is not None and comm.rank == 0:  # progress of a long run, kept on failure
-                atomic_write_json(path / "cases" / "compression.json",
-                                  {"complete": False, "params": self.params, "increments": rows,
-                                   "swelling": swelling,
-                                   "seconds": time.perf_counter() - start})
+            lam = seg.solver.load_factor
+            at = [k for k, m in enumerate(marks, start=1) if abs(lam - m) <= 1e-12]
+            if at and at[0] < len(marks):  # the last mark ends the ramp: no state needed
+                save(at[0])
+            else:
+                write()
 
-        seg.compression(self.force_N, follower=self.follower, marks=self.marks(),
-                        callback=record)
+        if not saved:
+            seg.progress = {}
+            save(0)  # the swollen state
+        seg.compression(self.force_N, follower=self.follower, marks=marks,
+                        callback=record, resume=resume)
         bulge = meas.bulge_mm(ref)
-        path = meas.stress_path()
+        stress_path = meas.stress_path()
         return {
             "complete": True, "params": self.params, "increments": rows,
             "idp_MPa": seg.nucleus_pressure(), "height_loss_mm": meas.height_loss_mm(ref),
             "bulge_mm": {lv: {s: v["mean"] for s, v in d.items()} for lv, d in bulge.items()},
             "bulge_max_mm": {lv: {s: v["max"] for s, v in d.items()} for lv, d in bulge.items()},
             "nucleus_stress": meas.nucleus_stress(),
-            "stress_path": [dataclasses_asdict(p) for p in path],
+            "stress_path": [dataclasses_asdict(p) for p in stress_path],
             "swelling": swelling, "dofs": seg.dofs,
             "newton_iterations": seg.solver.total_iterations - its0,
             "converged_increments": len(rows) - 1,
             "seconds": time.perf_counter() - start, "timings": seg.solver.timings(),
         }
 
+    def _after_mark(self, mark: int) -> None:
+        """Called once the state of mark ``mark`` is on disk (mark 0: the swollen state).
+
+        A hook for tests of interruption.
+        """
+
     def run(self, out: Any = None, force: bool = False, resume: bool = False) -> dict[str, Any]:
-        """Run the study (collective on COMM_WORLD) and write the results to ``out``."""
+        """Run the study (collective on COMM_WORLD) and write the results to ``out``.
+
+        ``resume``: a completed run in ``out`` of the same options is reused; an interrupted one
+        continues from the state of its last converged mark (the same numbers as an
+        uninterrupted run). A completed run removes its saved states.
+        """
         import time
 
         from spinefem.outputs import atomic_write_json, prepare_output_dir
-        from spinefem.study import run_cases
+        from spinefem.study import remove_states, run_cases
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
@@ -609,15 +707,22 @@ class CompressionStudy:
                         done = _check_resume(path, "compression", self.params)
                     except Exception as exc:  # raised on every rank below
                         error = exc
+                else:  # a fresh run (--force): no state of an earlier one may remain
+                    remove_states(path / "cases", "compression")
             error = comm.bcast(error, root=0)
             if error is not None:
                 raise error
             done = comm.bcast(done, root=0)
+        partial = None
+        if done is not None and not done.get("complete"):
+            partial, done = done, None
         if done is None:
-            done = run_cases(["compression"], lambda _, sub: self._run_case(sub, path),
+            done = run_cases(["compression"],
+                             lambda _, sub: self._run_case(sub, path, partial),
                              ranks_per_case=comm.size)[0]
             if path is not None and comm.rank == 0:
                 atomic_write_json(path / "cases" / "compression.json", done)
+                remove_states(path / "cases", "compression")
         self.result = done
         self._summarise(time.perf_counter() - start, comm.size)
         if path is not None and comm.rank == 0:
@@ -879,11 +984,22 @@ class DiscResponseStudy:
         """(stage, direction) of every case, stages outermost."""
         return [(s, d) for s in self.stages for d in self.directions]
 
-    def _run_case(self, case: tuple[str, str], comm: MPI.Comm, cache: dict) -> dict[str, Any]:
+    def _run_case(self, case: tuple[str, str], comm: MPI.Comm, cache: dict, path: Any = None,
+                  partial: dict[str, Any] | None = None) -> dict[str, Any]:
+        """One (stage, direction) case on ``comm`` (collective on it).
+
+        With ``path``, at each pure-moment mark below the peak the model state is saved to
+        ``path/cases/<stage>_<direction>.state<k>`` and the case record
+        ``<stage>_<direction>.json`` (incomplete) points to it. ``partial``: such a record of an
+        interrupted run; the case continues from that mark (the swelling is solved again, the
+        same on the same number of ranks, so the neutral state and the reference are the same).
+        """
         import time
 
+        from spinefem.outputs import atomic_write_json
         from spinefem.protocols import RECORD_MOMENTS_NM, primary_index, ramp_fractions
         from spinefem.segment import Segment
+        from spinefem.study import load_mark_state, remove_states, save_mark_state
 
         stage, direction = case
         start = time.perf_counter()
@@ -900,6 +1016,24 @@ class DiscResponseStudy:
         its0 = seg.solver.total_iterations
         index, sign = primary_index(direction)
         states: list[dict[str, Any]] = []
+        name = "_".join(case)
+        cases = None if path is None else path / "cases"
+        marks = ramp_fractions(self.moment_Nm, RECORD_MOMENTS_NM)
+        # where the state of the last saved mark is: {"state_dir", "n_states", "progress", ...}
+        saved: dict[str, Any] = {}
+        resume = None
+        if partial is not None and cases is not None:
+            info = partial["resume"]
+            if load_mark_state(seg, cases / info["state_dir"]) is not None:
+                states = list(partial["states"][: info["n_states"]])
+                saved, resume = dict(info), dict(info["progress"])
+                its0 -= int(info["newton_iterations"])
+                if comm.rank == 0:
+                    log.info("%s: continuing from the pure moment %g N*m (%d states kept)",
+                             name, resume["moment_Nm"], len(states))
+            elif comm.rank == 0:
+                log.info("%s: the saved state does not fit this run (another number of "
+                         "ranks?); the case starts again", name)
 
         def record(state: Any) -> None:
             states.append({
@@ -908,49 +1042,75 @@ class DiscResponseStudy:
                                  state.level_rotation_deg.items()},
                 "idp_MPa": state.idp_MPa, "height_loss_mm": meas.height_loss_mm(ref),
                 "bulge_mm": meas.bulge_mm(ref)})
+            k = seg.progress.get("mark_index") if seg.progress else None
+            if cases is None or k is None or k == (saved.get("progress") or {}).get(
+                    "mark_index") or k >= len(marks) - 1:
+                return  # not a new mark, or the peak (which ends the case)
+            state_dir = f"{name}.state{k}"
+            save_mark_state(seg, cases / state_dir)
+            saved.update(state_dir=state_dir, n_states=len(states), progress=dict(seg.progress),
+                         newton_iterations=seg.solver.total_iterations - its0)
+            if comm.rank == 0:
+                atomic_write_json(cases / f"{name}.json",
+                                  {"stage": stage, "direction": direction, "complete": False,
+                                   "params": self.params, "states": states,
+                                   "resume": dict(saved)})
+                remove_states(cases, name, keep=state_dir)
+            self._after_mark(case, k)
 
-        seg.moment(direction, self.moment_Nm,
-                   marks=ramp_fractions(self.moment_Nm, RECORD_MOMENTS_NM), callback=record)
+        seg.moment(direction, self.moment_Nm, marks=marks, callback=record, resume=resume)
         return {"stage": stage, "direction": direction, "complete": True, "params": self.params,
                 "states": states, "unloaded_idp_MPa": cache["idp0"], "dofs": seg.dofs,
                 "newton_iterations": seg.solver.total_iterations - its0,
                 "seconds": time.perf_counter() - start}
 
+    def _after_mark(self, case: tuple[str, str], mark_index: int) -> None:
+        """Called once the state of a case's mark is on disk (a hook for tests of interruption)."""
+
     def run(self, out: Any = None, force: bool = False, resume: bool = False) -> dict[str, Any]:
-        """Run every case (collective on COMM_WORLD) and write the results to ``out``."""
+        """Run every case (collective on COMM_WORLD) and write the results to ``out``.
+
+        ``resume``: completed cases in ``out`` of the same options are kept, an interrupted one
+        continues from the state of its last pure-moment mark (the same numbers as an
+        uninterrupted run). A completed case removes its saved state.
+        """
         import time
 
         from spinefem.outputs import atomic_write_json, prepare_output_dir
-        from spinefem.study import run_cases
+        from spinefem.study import remove_states, run_cases
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
         path = None
         done: dict[tuple[str, str], dict] = {}
+        partial: dict[tuple[str, str], dict] = {}
         if out is not None:
             path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
             error = None
             if comm.rank == 0:
                 (path / "cases").mkdir(exist_ok=True)
-                if resume:
-                    try:
-                        for case in self.cases:
-                            data = _check_resume(path, "_".join(case), self.params)
-                            if data is not None:
-                                done[case] = data
-                    except Exception as exc:  # raised on every rank below
-                        error = exc
+                try:
+                    for case in self.cases:
+                        if not resume:  # a fresh run (--force): no earlier state may remain
+                            remove_states(path / "cases", "_".join(case))
+                            continue
+                        data = _check_resume(path, "_".join(case), self.params)
+                        if data is not None:
+                            (done if data.get("complete") else partial)[case] = data
+                except Exception as exc:  # raised on every rank below
+                    error = exc
             error = comm.bcast(error, root=0)
             if error is not None:
                 raise error
-            done = comm.bcast(done, root=0)
+            done, partial = comm.bcast((done, partial), root=0)
         todo = [c for c in self.cases if c not in done]
         cache: dict = {}
 
         def work(case: tuple[str, str], sub: MPI.Comm) -> dict[str, Any]:
-            result = self._run_case(case, sub, cache)
+            result = self._run_case(case, sub, cache, path, partial.get(case))
             if path is not None and sub.rank == 0:
                 atomic_write_json(path / "cases" / f"{'_'.join(case)}.json", result)
+                remove_states(path / "cases", "_".join(case))
             return result
 
         results = run_cases(todo, work)

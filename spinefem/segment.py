@@ -223,7 +223,8 @@ class Segment:
             self.solver = NewtonSolver(self.coupling,
                                        SolverParameters.from_options(config.solver))
         self._neutral: dict[str, np.ndarray] = {lv: np.eye(3) for lv in self.levels}
-        #: after each mark of :meth:`moment`: what its continuation needs besides the state
+        #: after each mark of :meth:`moment` (on entry to :meth:`compression`): what the rest of
+        #: the ramp needs besides the state
         self.progress: dict[str, Any] = {}
         self.states: list[State] = []
         self.setup_seconds = time.perf_counter() - start
@@ -347,8 +348,9 @@ class Segment:
 
         One ``rank{r}of{n}.npz`` per rank (its part of z, in this distribution) plus everything
         the next increment depends on (body dof modes and values, the constraint scale, the
-        swelling, the neutral position, the load factor), written then renamed. A state can be
-        loaded only by a model of the same configuration on the same number of ranks.
+        swelling, the follower magnitudes, the neutral position, the load factor), written then
+        renamed. A state can be loaded only by a model of the same configuration on the same
+        number of ranks.
         """
         from pathlib import Path
 
@@ -368,6 +370,7 @@ class Segment:
             "neutral": np.array([self._neutral[lv] for lv in sorted(self._neutral)]),
             "load_factor": np.array(self.solver.load_factor),
             "dofs": np.array(self.dofs),
+            "followers": np.array([f.magnitude for f in self.followers], dtype=float),
         }
         name = f"rank{self.comm.rank}of{self.comm.size}.npz"
         tmp = directory / f".{name}.tmp.npz"
@@ -379,7 +382,8 @@ class Segment:
         """Load a state written by :meth:`save_state` (collective).
 
         Returns False, the model unchanged, if there is none for this number of ranks or it
-        does not fit this model.
+        does not fit this model. The follower magnitudes are restored when the state holds them
+        (states written before they were saved leave them as they are).
         """
         from pathlib import Path
 
@@ -404,6 +408,10 @@ class Segment:
                 body.set_dof(k, str(m), float(v))
         self.coupling.set_constraint_scale(data["alpha"])
         self.formulation.swelling.value = float(data["swelling"])
+        followers = np.atleast_1d(data.get("followers", np.zeros(0)))
+        if followers.size == len(self.followers):
+            for f, magnitude in zip(self.followers, followers, strict=True):
+                f.magnitude = float(magnitude)
         self._neutral = {str(lv): np.asarray(R) for lv, R in
                          zip(data["neutral_levels"], data["neutral"], strict=True)}
         self.coupling.refresh_constraints()
@@ -739,14 +747,30 @@ class Segment:
 
     def compression(self, force_N: float, follower: bool = True,
                     marks: Sequence[float] = (1.0,),
-                    callback: Callable[[State], None] | None = None) -> list[State]:
-        """Axial compression (N) of the segment: follower or dead load on the loaded vertebra."""
+                    callback: Callable[[State], None] | None = None,
+                    resume: dict[str, Any] | None = None) -> list[State]:
+        """Axial compression (N) of the segment: follower or dead load on the loaded vertebra.
+
+        On entry :attr:`progress` is set to what the rest of the ramp depends on besides the
+        state (``step``, ``base_N``: the follower magnitudes the ramp started from). A ramp
+        interrupted after a mark continues identically from the state saved there
+        (:meth:`save_state`, :meth:`load_state`) with ``resume`` = that ``progress`` plus the
+        ``load_factor`` of the saved state: the marks up to it are skipped.
+        """
         if force_N < 0:
             raise InputError(f"--force-N {force_N:g} must be >= 0")
         self._free_all()
         body = self.bodies[self.loaded_body]
         base = [f.magnitude for f in self.followers]
+        start = 0.0
+        if resume is not None:
+            if resume.get("step") != "compression":
+                raise InputError(f"cannot resume a compression from a state of "
+                                 f"{resume.get('step')!r}")
+            base = [float(b) for b in resume["base_N"]]
+            start = float(resume["load_factor"])
         dead = body.force.copy()
+        self.progress = {"step": "compression", "base_N": list(base)}
 
         def apply(lam: float) -> None:
             if follower:
@@ -755,4 +779,4 @@ class Segment:
             else:
                 body.load("uz", dead[2] - lam * force_N)
 
-        return self._run("compression", apply, marks, float(force_N), callback)
+        return self._run("compression", apply, marks, float(force_N), callback, start=start)

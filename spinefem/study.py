@@ -19,7 +19,7 @@ from mpi4py import MPI
 
 from spinefem.errors import InputError
 
-__all__ = ["run_cases"]
+__all__ = ["load_mark_state", "remove_states", "run_cases", "save_mark_state"]
 
 def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
               ranks_per_case: int = 1, comm: MPI.Comm = MPI.COMM_WORLD) -> list[Any]:
@@ -58,3 +58,66 @@ def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
     for part in gathered:
         out.update(part)
     return [out[i] for i in range(len(cases))]
+
+
+# ------------------------------------------------------------------------------------------------
+# The model state at the converged marks of a case, for --resume.
+
+
+def save_mark_state(seg: Any, directory: Any, extra: dict[str, Any] | None = None) -> None:
+    """Write the state of ``seg`` (:meth:`~spinefem.segment.Segment.save_state`) to ``directory``.
+
+    ``extra``: arrays of this rank that the continuation needs besides the model state (for
+    example a measurement reference whose values are per rank), written beside it as
+    ``extra_rank{r}of{n}.npz`` (write then rename). Collective on ``seg.comm``; on return every
+    rank's files are complete, so a case record that points to ``directory`` may be written.
+    """
+    from pathlib import Path
+
+    import numpy as np
+
+    directory = Path(directory)
+    seg.save_state(directory)
+    if extra is not None:
+        name = f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz"
+        tmp = directory / f".{name}.tmp.npz"
+        np.savez(tmp, **{k: np.asarray(v) for k, v in extra.items()})
+        tmp.replace(directory / name)
+        seg.comm.barrier()
+
+
+def load_mark_state(seg: Any, directory: Any, extra: bool = False) -> dict[str, Any] | None:
+    """Load a state written by :func:`save_mark_state` into ``seg`` (collective on ``seg.comm``).
+
+    Returns the ``extra`` arrays of this rank (an empty dict when ``extra`` is False), or None,
+    the model unchanged, when the state is missing, incomplete or does not fit this model (for
+    example another number of ranks).
+    """
+    from pathlib import Path
+
+    import numpy as np
+
+    directory = Path(directory)
+    arrays: dict[str, Any] = {}
+    ok = directory.is_dir()
+    if ok and extra:
+        try:
+            with np.load(directory / f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz") as data:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError, KeyError):
+            ok = False
+    if not seg.comm.allreduce(ok, op=MPI.LAND):
+        return None
+    if not seg.load_state(directory):
+        return None
+    return arrays
+
+
+def remove_states(cases: Any, stem: str, keep: str | None = None) -> None:
+    """Remove the state directories ``cases/stem.state*`` except ``keep`` (call on one rank)."""
+    import shutil
+    from pathlib import Path
+
+    for path in Path(cases).glob(f"{stem}.state*"):
+        if path.name != keep and path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)

@@ -10,7 +10,15 @@ DIR/increments.csv (level,force_N,idp_MPa,height_loss_mm,iterations), DIR/stress
 (level,x_mm,s_horizontal_MPa,s_vertical_MPa,region,in_nucleus: the mid-sagittal
 antero-posterior path at mid-height of each disc, compression positive), DIR/idp_force.png,
 DIR/stress_path.png (with the +-1 SD band of Adams et al. 1996), DIR/bulge.png and
-DIR/cases/compression.json (--resume reuses it and only rewrites the tables and figures).
+DIR/cases/compression.json (the case record, rewritten after every increment).
+
+While it runs, the model state is saved (write then rename) after the swelling pre-step and at
+every ramp point of --increments, to DIR/cases/compression.state<k> (only the latest is kept;
+a completed run removes it). --resume reuses a completed run of the same options (and only
+rewrites the tables and figures), or continues an interrupted one from its last saved point,
+with the same numbers as an uninterrupted run (on the same number of ranks; with another
+number of ranks the saved state does not fit and the run starts again). --resume with other
+options than the stored run is an error (exit code 2).
 """
 
 from __future__ import annotations
@@ -40,8 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--path-points", type=int, default=41,
                         help="points of each mid-sagittal stress path (default 41)")
     parser.add_argument("--resume", action="store_true",
-                        help="reuse a completed run in --out (same options) and rewrite the "
-                             "tables and figures")
+                        help="continue the run in --out (same options): a completed run is "
+                             "reused, an interrupted one continues from its last saved ramp "
+                             "point (states in DIR/cases, removed once complete)")
 
 
 def run(args: argparse.Namespace) -> int:

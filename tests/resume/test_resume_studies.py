@@ -1,0 +1,253 @@
+"""--resume of compression, lifting and disc-response: a run SIGKILLed after a saved mark and
+resumed ends with the same result files as an uninterrupted run (serially and on 2 ranks);
+--resume with other options is one line and exit 2.
+
+Each run is a ``spinefem`` subprocess on the coarse mesh (``kill_at_mark.py`` kills rank 0 right
+after the case record of a given mark is written); the reference is an uninterrupted run on the
+same number of ranks.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from spinefem.cli import main
+
+pytestmark = pytest.mark.serial  # subprocesses of their own (and mpirun -n 2)
+
+ROOT = Path(__file__).resolve().parents[2]
+COARSE = ROOT / "tests" / "data" / "coarse.toml"
+KILLER = Path(__file__).with_name("kill_at_mark.py")
+MPIRUN = str(Path(sys.executable).with_name("mpirun"))
+
+#: summary keys that say how long or when a run was made, not what it computed
+TIMING_KEYS = {"case_seconds", "wall_time_s", "created", "command", "timings", "seconds",
+               "setup_seconds", "ranks_per_model"}
+
+
+def _launch(ranks: int, argv: list[str]) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, *argv]
+    if ranks > 1:
+        cmd = [MPIRUN, "-n", str(ranks), *cmd]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+
+
+def _spinefem(ranks: int, args: list[str]) -> subprocess.CompletedProcess:
+    return _launch(ranks, ["-m", "spinefem", "-q", *args])
+
+
+def _killed(ranks: int, study: str, where: str, args: list[str]) -> subprocess.CompletedProcess:
+    return _launch(ranks, [str(KILLER), study, where, "--", "-q", *args])
+
+
+def _inprocess(argv: list[str]) -> tuple[int, str]:
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code
+    return code, err.getvalue()
+
+
+def _without_timings(obj):
+    if isinstance(obj, dict):
+        return {k: _without_timings(v) for k, v in obj.items() if k not in TIMING_KEYS}
+    if isinstance(obj, list):
+        return [_without_timings(v) for v in obj]
+    return obj
+
+
+def _close(a, b, rtol: float, where: str) -> None:
+    """a == b, floats within ``rtol`` (relative) and NaN equal to NaN."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), where
+        for k in a:
+            _close(a[k], b[k], rtol, f"{where}/{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _close(x, y, rtol, f"{where}[{i}]")
+    elif isinstance(a, float) and isinstance(b, float) and rtol > 0:
+        assert (math.isnan(a) and math.isnan(b)) or abs(a - b) <= rtol * max(abs(a), 1e-12), \
+            (where, a, b)
+    else:
+        assert a == b or (a != a and b != b), (where, a, b)
+
+
+def _cells(path: Path) -> list[list]:
+    out = []
+    for row in csv.reader(line for line in path.read_text().splitlines()
+                          if not line.startswith("#")):
+        cells = []
+        for cell in row:
+            try:
+                cells.append(float(cell))
+            except ValueError:
+                cells.append(cell)
+        out.append(cells)
+    return out
+
+
+def _same_files(a: Path, b: Path, names: list[str], ranks: int = 1) -> None:
+    """The files of ``a`` and ``b`` agree: byte for byte (JSON: but for timings) serially; to
+    1e-10 relative on 2 ranks (1e-9 in the CSV tables, printed to 10 digits), where two
+    uninterrupted runs already differ in the last bits (MPI reductions, MUMPS)."""
+    for name in names:
+        if name.endswith(".json"):
+            _close(_without_timings(json.loads((a / name).read_text())),
+                   _without_timings(json.loads((b / name).read_text())),
+                   0.0 if ranks == 1 else 1e-10, name)
+        elif ranks == 1:
+            assert (a / name).read_text() == (b / name).read_text(), name
+        else:
+            _close(_cells(a / name), _cells(b / name), 1e-9, name)
+
+
+def _no_leftovers(out: Path) -> None:
+    left = [p.name for p in out.rglob("*") if ".tmp" in p.name or ".state" in p.name]
+    assert not left, left
+
+
+# ------------------------------------------------------------------------------------------------
+# compression
+
+COMPRESSION = ["compression", "--config", str(COARSE), "--segment", "L4-L5", "--stage", "disc",
+               "--follower", "--force-N", "300", "--increments", "3", "--path-points", "11"]
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_killed_compression_resumes_to_the_same_numbers(tmp_path, ranks):
+    reference = tmp_path / "reference"
+    res = _spinefem(ranks, [*COMPRESSION, "--out", str(reference)])
+    assert res.returncode == 0, res.stderr[-2000:]
+
+    out = tmp_path / "killed"
+    killed = _killed(ranks, "compression", "2", [*COMPRESSION, "--out", str(out)])
+    assert killed.returncode != 0
+    case = json.loads((out / "cases" / "compression.json").read_text())
+    assert case["complete"] is False and case["resume"]["mark"] == 2
+    assert (out / "cases" / case["resume"]["state_dir"]).is_dir()
+    assert not (out / "summary.json").exists()
+
+    resumed = _spinefem(ranks, [*COMPRESSION, "--out", str(out), "--resume"])
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    _same_files(reference, out, ["increments.csv", "stress_path.csv", "summary.json",
+                                 "cases/compression.json"], ranks)
+    _no_leftovers(out)
+
+
+def test_killed_after_the_swelling_resumes_from_the_swollen_state(tmp_path):
+    reference = tmp_path / "reference"
+    res = _spinefem(1, [*COMPRESSION, "--out", str(reference)])
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = tmp_path / "killed"
+    killed = _killed(1, "compression", "0", [*COMPRESSION, "--out", str(out)])
+    assert killed.returncode != 0
+    case = json.loads((out / "cases" / "compression.json").read_text())
+    assert case["resume"]["mark"] == 0 and len(case["increments"]) == 1
+    resumed = _spinefem(1, [*COMPRESSION, "--out", str(out), "--resume"])
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    _same_files(reference, out, ["increments.csv", "stress_path.csv", "summary.json"])
+
+
+def _record(out: Path, name: str, record: dict) -> None:
+    (out / "cases").mkdir(parents=True)
+    (out / "cases" / name).write_text(json.dumps(record))
+
+
+@pytest.mark.parametrize("complete", [True, False])
+def test_compression_resume_with_other_options_is_one_line_exit_2(tmp_path, complete):
+    from spinefem.config import load_config
+    from spinefem.discmeasures import CompressionStudy
+
+    study = CompressionStudy(load_config(COARSE), force_N=300.0, follower=True,
+                             segment="L4-L5", stage="disc", increments=3, path_points=11)
+    out = tmp_path / "out"
+    _record(out, "compression.json", {"complete": complete, "params": study.params,
+                                      "resume": {"state_dir": "compression.state1", "mark": 1}})
+    code, err = _inprocess([*COMPRESSION[:-6], "--force-N", "400", "--increments", "3",
+                            "--out", str(out), "--resume"])
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1, err
+    assert "force_N = 300.0" in lines[0] and "--force" in lines[0]
+    assert "Traceback" not in err
+
+
+# ------------------------------------------------------------------------------------------------
+# lifting
+
+LIFTING = ["lifting", "--config", str(COARSE), "--mass-kg", "10", "--trunk-flexion-deg", "30",
+           "--load-distance-mm", "300", "--posture", "squat"]
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_killed_lifting_resumes_to_the_same_numbers(tmp_path, ranks):
+    reference = tmp_path / "reference"
+    res = _spinefem(ranks, [*LIFTING, "--out", str(reference)])
+    assert res.returncode == 0, res.stderr[-2000:]
+
+    out = tmp_path / "killed"
+    killed = _killed(ranks, "lifting", "0:2", [*LIFTING, "--out", str(out)])
+    assert killed.returncode != 0
+    case = json.loads((out / "cases" / "posture_0.json").read_text())
+    assert case["complete"] is False and abs(case["resume"]["load_factor"] - 0.5) < 1e-12
+    assert (out / "cases" / case["resume"]["state_dir"]).is_dir()
+    assert (out / "cases" / "swelling.state").is_dir()
+    assert not (out / "summary.json").exists()
+
+    # other options: one line, exit 2, and the saved run untouched
+    code, err = _inprocess([*LIFTING[:3], "--mass-kg", "12", *LIFTING[5:], "--out", str(out),
+                            "--resume"])
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1 and "task" in lines[0] and "--force" in lines[0], err
+    assert (out / "cases" / case["resume"]["state_dir"]).is_dir()
+
+    resumed = _spinefem(ranks, [*LIFTING, "--out", str(out), "--resume"])
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    _same_files(reference, out, ["summary.json", "postures.csv", "posture_0.csv",
+                                 "cases/posture_0.json"], ranks)
+    _no_leftovers(out)
+    # resuming a completed run keeps it (nothing solved again) and rewrites the same files
+    again = _spinefem(1 if ranks == 1 else ranks, [*LIFTING, "--out", str(out), "--resume"])
+    assert again.returncode == 0, again.stderr[-2000:]
+    _same_files(reference, out, ["summary.json", "postures.csv", "posture_0.csv"], ranks)
+
+
+# ------------------------------------------------------------------------------------------------
+# disc-response
+
+DISC_RESPONSE = ["disc-response", "--config", str(COARSE), "--segment", "L4-L5", "--stages",
+                 "disc", "--directions", "flexion,lateral_bending_left", "--moment-Nm", "5"]
+
+
+def test_killed_disc_response_resumes_to_the_same_numbers(tmp_path):
+    reference = tmp_path / "reference"
+    res = _spinefem(1, [*DISC_RESPONSE, "--out", str(reference)])
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = tmp_path / "killed"
+    killed = _killed(1, "disc-response", "disc_lateral_bending_left:1",
+                     [*DISC_RESPONSE, "--out", str(out)])
+    assert killed.returncode != 0
+    assert json.loads((out / "cases" / "disc_flexion.json").read_text())["complete"]
+    case = json.loads((out / "cases" / "disc_lateral_bending_left.json").read_text())
+    assert case["complete"] is False and case["resume"]["progress"]["moment_Nm"] == 2.5
+
+    code, err = _inprocess([*DISC_RESPONSE[:-1], "4", "--out", str(out), "--resume"])
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1 and "moment_Nm = 5.0" in lines[0], err
+
+    resumed = _spinefem(1, [*DISC_RESPONSE, "--out", str(out), "--resume"])
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    _same_files(reference, out, ["disc_response.csv", "summary.json",
+                                 "cases/disc_lateral_bending_left.json"])
+    _no_leftovers(out)
