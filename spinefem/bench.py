@@ -63,7 +63,7 @@ TARGETS = {
 
 #: Keys every case record has (documented in benchmarks/README.md; checked by the tests).
 CASE_KEYS = ("case", "ranks", "dofs", "increments", "failed_increments", "newton_iterations",
-             "iterations_per_increment", "wall_s", "phases_s", "phases_by_rank_s",
+             "iterations_per_increment", "factorisations", "wall_s", "phases_s", "phases_by_rank_s",
              "segment_phases_s", "timers_s", "peak_memory_MiB", "overhead_factor", "load_average")
 PHASES = ("mesh", "compile", "assembly", "factorisation", "solve", "rest")
 
@@ -115,12 +115,14 @@ class _Probe:
     def end(self, comm: MPI.Comm, *, case: str, dofs: int, increments: int, iterations: int,
             segment_phases: dict[str, float], world: MPI.Comm | None = None,
             delta: dict[str, float] | None = None, wall: float | None = None,
-            **extra: Any) -> dict[str, Any]:
+            group_size: int | None = None, **extra: Any) -> dict[str, Any]:
         """The case record (collective on ``world``, default ``comm``).
 
         ``world`` is the communicator the phases are gathered over (for cases run concurrently
         on sub-communicators).
         ``delta`` and ``wall`` replace the timer differences and the wall time since the start.
+        ``group_size``: the ranks of one model (default all of ``world``), to count each
+        model's LU factorisations once.
         """
         world = comm if world is None else world
         wall = time.perf_counter() - self.t0 if wall is None else wall
@@ -143,6 +145,8 @@ class _Probe:
         wall_max = max(r["wall"] for r in by_rank)
         compute = mean["assembly"] + mean["factorisation"] + mean["solve"]
         newton_calls = round(d[_NEWTON + " (calls)"])
+        lu_calls = world.allreduce(d["petsc: MatLUFactorNum (calls)"])
+        factorisations = round(lu_calls / (group_size or world.size))
         return {
             "case": case,
             "ranks": world.size,
@@ -152,6 +156,7 @@ class _Probe:
             else None,
             "newton_iterations": int(iterations),
             "iterations_per_increment": iterations / increments if increments else float("nan"),
+            "factorisations": factorisations,
             "wall_s": wall_max,
             "phases_s": {k: mean[k] for k in PHASES},
             "phases_by_rank_s": by_rank,
@@ -283,6 +288,7 @@ def bench_b2(config: Any, comm: MPI.Comm = MPI.COMM_WORLD, refine: int | None = 
     dofs = results[0]["dofs"] if results else 0
     rec = probe.end(comm, case="B2", dofs=dofs, increments=increments, iterations=iterations,
                     segment_phases=phases, world=comm,
+                    group_size=seg.comm.size if seg is not None else None,
                     refine=seg.refine if seg is not None else refine,
                     directions={r["direction"]: {"increments": r["increments"],
                                                  "newton_iterations": r["newton_iterations"],
@@ -505,7 +511,8 @@ def format_report(results: dict[str, Any]) -> str:
     """The printed table: one line per case, the B3 points, the exponent and the targets."""
     lines = [f"load average (1 min) at start {results['load_average_start'][0]:.1f}, at end "
              f"{results['load_average_end'][0]:.1f} (2 cores; timings inflate above 2)"]
-    head = (f"{'case':<16}{'rk':>3}{'dofs':>9}{'incr':>6}{'its':>6}{'it/inc':>7}{'wall':>8}"
+    head = (f"{'case':<16}{'rk':>3}{'dofs':>9}{'incr':>6}{'its':>6}{'it/inc':>7}{'LU':>5}"
+            f"{'wall':>8}"
             + "".join(f"{p[:7]:>8}" for p in PHASES) + f"{'ovh':>6}{'MiB':>8}{'load':>6}")
     lines.append(head)
     lines.append("-" * len(head))
@@ -518,7 +525,7 @@ def format_report(results: dict[str, Any]) -> str:
         ph = r["phases_s"]
         lines.append(f"{r['case']:<16}{r['ranks']:>3}{r['dofs']:>9}{r['increments']:>6}"
                      f"{r['newton_iterations']:>6}{_fmt(r['iterations_per_increment']):>7}"
-                     f"{_fmt(r['wall_s'], '.1f'):>8}"
+                     f"{r.get('factorisations', ''):>5}{_fmt(r['wall_s'], '.1f'):>8}"
                      + "".join(f"{_fmt(ph[p], '.1f'):>8}" for p in PHASES)
                      + f"{_fmt(r['overhead_factor']):>6}{_fmt(r['peak_memory_MiB'], '.0f'):>8}"
                      f"{_fmt(r['load_average'][1], '.1f'):>6}")

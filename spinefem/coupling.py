@@ -315,6 +315,15 @@ class RigidCoupling:
             [self.body_z0 + 6 * i + k for i, b in enumerate(self.bodies)
              for k in range(6) if b.constrained[k]], dtype=PETSc.IntType)
 
+    @property
+    def constrained_rows(self) -> tuple[int, ...]:
+        """The rows of z held by a constraint (fixed or prescribed body dofs).
+
+        The same on every rank. A change of these rows changes the reduced tangent's values
+        beyond a smooth update (constraint rows replace equilibrium rows).
+        """
+        return tuple(int(r) for r in self._constrained_rows)
+
     # ----------------------------------------------------------------------------- residual
     def _assemble_w_residual(self) -> np.ndarray:
         with Timer("spinefem: assemble residual"):

@@ -2,8 +2,16 @@
 
 Each increment solves r(z; lambda) = 0 for the load factor lambda with PETSc SNES (Newton; full
 steps by default, ``line_search = "basic"``: on the segment, backtracking crept with ~10 % steps
-and took 20-40 % more iterations; the linear systems K_r dz = -r by MUMPS LU, whose symbolic
-factorisation is reused because the pattern of K_r never changes).
+and took 20-40 % more iterations). The linear systems K_r dz = -r are solved with MUMPS LU, whose
+symbolic factorisation is reused because the pattern of K_r never changes. With
+``factorisation = "when_slow"`` (default) the numeric factorisation is reused too: GMRES on the
+current K_r, preconditioned by the LU factors of an earlier one (to ``krylov_rtol``), and a new
+factorisation is made at the first iteration of every increment, after a linear solve that took
+more than ``refactor_iterations``, after a failure and when the constrained dofs change. A GMRES
+solve that stops unconverged on an old factorisation still gives the Newton step (its iterate),
+and the next tangent is factorised; one that fails on a new factorisation fails the increment.
+Convergence is decided by the residual alone, so the converged states are those of a new
+factorisation at every iteration (``"every_iteration"``, preonly LU) to the Newton tolerance.
 Convergence of Newton iteration k:
 
     |r_k| <= atol   or   |r_k| <= rtol * max_{1 <= j <= k} |r_j|   (Euclidean norms, N and N*mm)
@@ -94,6 +102,30 @@ class SolverParameters:
                            "the last converged state (Newton's first step is the linear predictor)")
     linear_solver: str = param("mumps", "-", "design.md: MUMPS factorised a 55k-dof disc in 2 s",
                                choices=("mumps", "superlu_dist"))
+    factorisation: str = param("when_slow", "-", "spinefem default: the LU factorisation was "
+                               "~70 % of the wall time with one per Newton iteration",
+                               choices=("when_slow", "every_iteration"),
+                               doc="when_slow: GMRES preconditioned by the last LU "
+                               "factorisation, renewed when a linear solve took more than "
+                               "refactor_iterations, after a failed increment and when the "
+                               "constrained dofs change; every_iteration: a new LU factorisation "
+                               "for every Newton iteration (preonly)")
+    krylov_rtol: float = param(1e-8, "-", "spinefem default: inexact Newton keeps its "
+                               "iteration count while the linear residual is well below the "
+                               "Newton contraction (1e-3 or less near convergence)",
+                               bounds=(1e-14, 1e-3),
+                               doc="when_slow: relative tolerance of the preconditioned "
+                               "GMRES residual")
+    refactor_iterations: int = param(6, "-", "spinefem default: a factorisation costs about "
+                                     "20 triangular solves on the segment",
+                                     bounds=(1, 200),
+                                     doc="when_slow: a linear solve that took more than this "
+                                     "many GMRES iterations renews the factorisation for the "
+                                     "next one")
+    krylov_max_iterations: int = param(20, "-", "spinefem default: 20 GMRES iterations cost "
+                                       "about one factorisation", bounds=(1, 1000),
+                                       doc="when_slow: GMRES iterations (no restart) before the "
+                                       "Newton iteration is repeated with a new factorisation")
     initial_increment: float = param(0.1, "-", "spinefem default", bounds=(1e-12, 1.0),
                                      doc="first load-factor increment")
     max_increment: float = param(0.25, "-", "spinefem default", bounds=(1e-12, 1.0),
@@ -195,12 +227,34 @@ class NewtonSolver:
         snes.setTolerances(max_it=p.max_iterations, stol=0.0)
         snes.setConvergenceTest(self._test)
         ksp = snes.getKSP()
-        ksp.setType("preonly")
         pc = ksp.getPC()
         pc.setType("lu")
         pc.setFactorSolverType(p.linear_solver)
+        self._lagged = p.factorisation == "when_slow"
+        if self._lagged:
+            # the factorisation is of a separate matrix, copied from the tangent only when it is
+            # renewed: PCSetUp does nothing while that matrix is unchanged
+            self._Kp = Kr.duplicate(copy=True)
+            snes.setJacobian(self._jacobian, Kr, self._Kp)
+            ksp.setType("gmres")
+            ksp.setGMRESRestart(p.krylov_max_iterations)
+            ksp.setTolerances(rtol=p.krylov_rtol, atol=0.0, max_it=p.krylov_max_iterations)
+            # a linear solve that fails on an old factorisation still gives a step (the GMRES
+            # iterate); the next tangent is then factorised. One that fails on a new
+            # factorisation stops the increment (_test).
+            snes.setMaxLinearSolveFailures(1 << 30)
+        else:
+            ksp.setType("preonly")
         snes.setFromOptions()
         self.snes = snes
+        #: LU factorisations made (numeric; the symbolic one is made once), GMRES iterations
+        #: and GMRES solves that stopped at krylov_max_iterations on an old factorisation
+        self.factorisations = 0
+        self.krylov_iterations = 0
+        self.krylov_failures = 0
+        self._renew = True
+        self._factor_rows: tuple[int, ...] | None = None
+        self._factor_used = False
         self._norms: list[float] = []
         self.records: list[IncrementRecord] = []
         self.load_factor = 0.0
@@ -211,7 +265,21 @@ class NewtonSolver:
         self.coupling.residual(z, r)
 
     def _jacobian(self, snes, z, J, P) -> None:
-        self.coupling.jacobian(z)
+        Kr = self.coupling.jacobian(z)
+        if not self._lagged:
+            self.factorisations += 1
+            return
+        # the same decision on every rank: the rows and the KSP count are replicated
+        rows = self.coupling.constrained_rows
+        slow = self.snes.getKSP().getIterationNumber() > self.parameters.refactor_iterations
+        if self._renew or slow or rows != self._factor_rows:
+            Kr.copy(self._Kp, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+            self._renew = False
+            self._factor_rows = rows
+            self.factorisations += 1
+            self._factor_used = False
+        else:
+            self._factor_used = True
 
     def _test(self, snes, it, norms):
         _, _, fnorm = norms
@@ -220,6 +288,13 @@ class NewtonSolver:
         p = self.parameters
         if not math.isfinite(fnorm):
             return R.DIVERGED_FNORM_NAN
+        if it > 0 and self._lagged:
+            ksp = snes.getKSP()
+            self.krylov_iterations += ksp.getIterationNumber()
+            if ksp.getConvergedReason() < 0:
+                if not self._factor_used:
+                    return R.DIVERGED_LINEAR_SOLVE
+                self.krylov_failures += 1
         if fnorm <= p.atol:
             return R.CONVERGED_FNORM_ABS
         # reference: the largest residual after the first Newton step (the initial residual of a
@@ -242,14 +317,19 @@ class NewtonSolver:
 
     def solve_increment(self, z: PETSc.Vec) -> tuple[bool, int, str]:
         """Run Newton from z (in place); return (converged, iterations, reason name)."""
+        R = PETSc.SNES.ConvergedReason
+        # the predictor step of a new increment moves the tangent most: on the segment an old
+        # factorisation took 8-30 GMRES iterations there or failed, within an increment 1-5
+        self._renew = True
         self._norms = []
         with Timer("spinefem: Newton solve"):
             self.snes.solve(None, z)
         reason = self.snes.getConvergedReason()
         its = self.snes.getIterationNumber()
+        if reason <= 0:
+            self._renew = True  # the last tangent may be of a diverged iterate
         names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items()
                  if isinstance(v, int)}
-        R = PETSc.SNES.ConvergedReason
         # only the residual tests of _test count as convergence, after a test of this solve
         ok = reason in (R.CONVERGED_FNORM_ABS, R.CONVERGED_FNORM_RELATIVE) and \
             len(self._norms) == its + 1
@@ -271,8 +351,12 @@ class NewtonSolver:
             generalized_residuals=c.body_residuals(), control=control)
 
     def restore(self) -> None:
-        """Put w and the body state back to the last converged z."""
+        """Put w and the body state back to the last converged z.
+
+        The next tangent is factorised anew.
+        """
         self.coupling.residual(self.z, self._r)
+        self._renew = True
 
     # ------------------------------------------------------------------ load path
     def solve_path(self, apply_load: Callable[[float], None], *, end: float = 1.0,

@@ -161,3 +161,43 @@ def test_fallback_line_search_retries_a_failed_increment_once(comm):
     failed_basic = sum(1 for c in calls if c == ("basic", False))
     assert sum(1 for ls, _ in calls if ls == "bt") == failed_basic
     assert solver.snes.getLineSearch().getType() == "basic"
+
+
+@pytest.mark.parametrize("krylov_max", [20, 1])
+def test_reused_factorisation_reaches_the_same_state_with_fewer_factorisations(comm, krylov_max):
+    """``factorisation = "when_slow"`` (GMRES on the last LU) against a new LU per iteration.
+
+    With ``krylov_max_iterations = 1`` the solves on an old factorisation stop unconverged, so
+    the Newton steps are the one-iteration GMRES iterates: the path must still converge to the
+    same state (only the residual decides convergence).
+    """
+    finals, counts = [], []
+    for strategy in ("every_iteration", "when_slow"):
+        w, F, J, _, b = three_bodies(comm, n=(3, 3, 2))
+        b["S1"].fix()
+        b["L5"].free()
+        b["L4"].free()
+        c = RigidCoupling(w, F, J, list(b.values()))
+        params = SolverParameters(factorisation=strategy, krylov_max_iterations=krylov_max,
+                                  refactor_iterations=max(krylov_max - 1, 1),
+                                  rtol=1e-12, atol=1e-12, initial_increment=0.25,
+                                  max_increment=0.25)
+        solver = NewtonSolver(c, params)
+        recs = solver.solve_path(lambda lam, top=b["L4"]: top.prescribe("ry", 0.3 * lam))
+        assert solver.load_factor == 1.0
+        last = recs[-1]
+        assert np.linalg.norm(last.generalized_residuals["L5"]) < 1e-9
+        finals.append(np.r_[last.rotations["L5"], last.translations["L5"],
+                            last.reaction_moments["L4"]])
+        counts.append((solver.factorisations, solver.total_iterations, solver.krylov_failures))
+    assert np.allclose(finals[0], finals[1], rtol=1e-8, atol=1e-10)
+    (f_every, its_every, _), (f_lag, _, failures) = counts
+    assert f_every == its_every  # one per Newton iteration
+    assert f_lag < f_every
+    if krylov_max == 1:
+        assert failures > 0  # the unconverged-GMRES path was taken
+
+
+def test_factorisation_strategy_is_validated():
+    with pytest.raises(InputError, match=r"solver\.factorisation"):
+        SolverParameters(factorisation="sometimes")
