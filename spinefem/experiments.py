@@ -25,8 +25,8 @@ from pathlib import Path
 
 from spinefem.errors import InputError
 
-__all__ = ["DIRECTIONS", "LEVELS", "STAGES", "PressureTarget", "RomPoint", "load_rom_csv",
-           "pressure_targets", "shipped_rom"]
+__all__ = ["DIRECTIONS", "LEVELS", "NOT_SHIPPED_ROM", "STAGES", "PressureTarget", "RomPoint",
+           "load_rom_csv", "missing_rom_note", "pressure_targets", "shipped_rom"]
 
 DIRECTIONS = ("flexion", "extension", "lateral_bending_left", "lateral_bending_right",
               "axial_rotation_left", "axial_rotation_right")
@@ -41,6 +41,20 @@ SHIPPED_ROM = {
              "Han et al. 2010 (polynomials in the AnyBody repository), checked against Heuer "
              "et al. 2007"),
 }
+
+#: Experimental ROM data the seed paper compares with that is not shipped (kept apart for
+#: validation or not published in a usable form), by level: what to pass with --experiments.
+NOT_SHIPPED_ROM = {
+    "L5-S1": "Guan et al. 2007 and Panjabi et al. 1994 (the seed paper's Fig. 7)",
+}
+
+
+def missing_rom_note(level: str) -> str:
+    """One line for a plot or report: no experimental ROM data of ``level``, and what to do."""
+    known = NOT_SHIPPED_ROM.get(level)
+    told = f"; the seed paper compares with {known}" if known else ""
+    return (f"no experimental {level} ROM data shipped{told}: add a CSV with --experiments "
+            "(format of spinefem/data/rom_*.csv)")
 
 
 @dataclass(frozen=True)

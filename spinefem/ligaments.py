@@ -387,6 +387,18 @@ def load_pintar_laws() -> dict[tuple[str, str], PintarLaw]:
     return out
 
 
+@functools.cache
+def pintar1992_measurements() -> dict[tuple[str, str], tuple[float, float]]:
+    """Pintar 1992 by (ligament, level): (stiffness N/mm, elongation at failure mm).
+
+    The failure elongation is the failure strain times the data set's reference length.
+    """
+    return {(r["ligament"], r["level"]): (float(r["stiffness_N_per_mm"]),
+                                          float(r["failure_strain"])
+                                          * float(r["reference_length_mm"]))
+            for r in _read_csv("ligaments_pintar1992.csv")}
+
+
 def _lookup(table: Mapping, key, dataset: str):
     try:
         return table[key]

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from spinefem.experiments import missing_rom_note
 from spinefem.rom import RomCurve, rotation_at
 
 log = logging.getLogger(__name__)
@@ -46,6 +47,9 @@ TOLERANCES = {"rom_intact": 0.20, "rom_disc": 0.30, "unloaded_MPa": (0.05, 0.20)
 DISC_MOMENTS_NM = (2.5, 5.0, 7.5, 10.0)
 INTACT_MOMENT_NM = 10.0
 LEVEL = "L4-L5"
+#: user data below this moment is not compared (neutral-zone points: relative errors there say
+#: little, and the disc-alone target starts at 2.5 N*m as well)
+USER_MIN_MOMENT_NM = 2.5
 
 
 @dataclass
@@ -144,19 +148,21 @@ def read_rom_csv(path: str | Path) -> list[RomCurve]:
     return list(curves.values())
 
 
-def _curves(results: Sequence[Result], stage: str) -> list[tuple[RomCurve, str]]:
-    """L4-L5 curves of ``stage`` with their result's name, in order of preference.
+def _curves(results: Sequence[Result], stage: str,
+            level: str = LEVEL) -> list[tuple[RomCurve, str]]:
+    """Curves of ``stage`` at ``level`` with their result's name, in order of preference.
 
-    A one-level L4-L5 rom run first, then a stepwise run, then the L4-L5 level of an L4-S1 run.
+    A one-level rom run of that level first, then a stepwise run, then the level within a
+    two-level (L4-S1) run.
     """
     def rank(r: Result) -> int:
-        return {"rom": 0 if r.summary.get("segment") == LEVEL else 2, "stepwise": 1}[r.kind]
+        return {"rom": 0 if r.summary.get("segment") == level else 2, "stepwise": 1}[r.kind]
 
     out = []
     for r in sorted((r for r in results if r.kind in ("rom", "stepwise")), key=rank):
         if (r.path / "rom.csv").exists():
             out += [(c, r.name) for c in read_rom_csv(r.path / "rom.csv")
-                    if c.stage == stage and c.level == LEVEL]
+                    if c.stage == stage and c.level == level]
     return out
 
 
@@ -175,8 +181,15 @@ def _model_rotation(curves: Sequence[tuple[RomCurve, str]], direction: str,
 # model against experiment
 
 
-def acceptance_rows(results: Sequence[Result]) -> list[AcceptanceRow]:
-    """The table of model against experiment (see the module docstring for the tolerances)."""
+def acceptance_rows(results: Sequence[Result],
+                    experiments: Sequence[Any] = ()) -> list[AcceptanceRow]:
+    """The table of model against experiment (see the module docstring for the tolerances).
+
+    ``experiments``: the user's RomPoints (``report --experiments``), each compared at its moment
+    (at least :data:`USER_MIN_MOMENT_NM`) with the curve of its stage and level, at the tolerance
+    of the calibration targets (disc alone 30 %, every other stage 20 %); rows of a level the
+    calibration did not use are marked predictions.
+    """
     from spinefem.experiments import pressure_targets, shipped_rom
 
     rows: list[AcceptanceRow] = []
@@ -193,6 +206,17 @@ def acceptance_rows(results: Sequence[Result]) -> list[AcceptanceRow]:
             rows.append(AcceptanceRow(label, f"{p.direction} at {p.moment_Nm:g} N m", model,
                                       p.rotation_deg, f"+-{100 * tol:.0f} %", ok, p.source,
                                       "deg", origin))
+    for p in experiments:
+        if p.moment_Nm < USER_MIN_MOMENT_NM - 1e-9:
+            continue
+        tol = TOLERANCES["rom_disc"] if p.stage == "disc" else TOLERANCES["rom_intact"]
+        kind = "user data" if p.level == LEVEL else "prediction, not fitted"
+        model, origin = _model_rotation(_curves(results, p.stage, p.level), p.direction,
+                                        p.moment_Nm)
+        ok = None if model is None else abs(model - p.rotation_deg) <= tol * abs(p.rotation_deg)
+        rows.append(AcceptanceRow(f"ROM {p.stage} {p.level} ({kind})",
+                                  f"{p.direction} at {p.moment_Nm:g} N m", model, p.rotation_deg,
+                                  f"+-{100 * tol:.0f} %", ok, p.source, "deg", origin))
     targets = pressure_targets()
     adams = targets["compression_2000N_nucleus_pressure"]
     comp = [r for r in results if r.kind == "compression"
@@ -441,6 +465,27 @@ TITLES = {"rom": "Range of motion (Figs. 5-7)", "stepwise": "Step-wise protocol 
           "lifting": "Workers lifting and carrying: task figures"}
 
 
+def _rom_figure(result: Result, figures: Path, experiments: Sequence[Any]) -> list[Path] | None:
+    """A rom result's figure redrawn from its rom.csv with the shipped and the user's data.
+
+    Only the data of the result's stage; None (the run's own figure is copied) without user
+    data of that stage or without a rom.csv.
+    """
+    from spinefem.experiments import shipped_rom
+    from spinefem.rom import plot_rom
+
+    csv_path = result.path / "rom.csv"
+    stage = str(result.summary.get("stage", "intact"))
+    mine = [p for p in experiments if p.stage == stage]
+    if not mine or not csv_path.exists():
+        return None
+    exps = [*shipped_rom(stage), *mine]
+    dst = figures / f"{result.kind}_{result.path.name}_rom.png"
+    plot_rom(read_rom_csv(csv_path), exps, dst,
+             title=f"{result.summary.get('segment', '')} {stage}: spinefem vs experiments")
+    return [dst]
+
+
 def _copy_figures(result: Result, figures: Path) -> list[Path]:
     copied: list[Path] = []
     seen: set[str] = set()
@@ -463,6 +508,8 @@ class ReportContent:
     rows: list[AcceptanceRow]
     stress: dict[str, Any] | None = None
     notes: list[str] = field(default_factory=list)
+    #: the user's experimental ROM points (``report --experiments``)
+    experiments: list[Any] = field(default_factory=list)
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -489,8 +536,9 @@ def write_report(out: Path, content: ReportContent, config: Any = None) -> str:
     md += ["## Model against experiment", "",
            _md_table(["quantity", "case", "model", "experiment", "difference", "tolerance",
                       "verdict", "source", "model result"], [r.cells() for r in rows]), "",
-           "Units: degrees for rotations, MPa for pressures. ROM is the rotation of L4 relative "
-           "to L5 at the experimental moment (model curve interpolated).", ""]
+           "Units: degrees for rotations, MPa for pressures. ROM is the rotation of the level's "
+           "cranial vertebra relative to its caudal one (L4 to L5, L5 to S1) at the experimental "
+           "moment (model curve interpolated).", ""]
     stepwise = [r for r in content.results if r.kind == "stepwise"]
     for r in stepwise:
         s = r.summary
@@ -543,11 +591,24 @@ def write_report(out: Path, content: ReportContent, config: Any = None) -> str:
             prov = {**(s.get("provenance") or {}), **s}
             md += [f"From `{r.path}`" + (f" ({desc})" if desc else "") +
                    f"; created {prov.get('created', '?')}, {prov.get('ranks', '?')} rank(s).", ""]
-            for fig in _copy_figures(r, figures):
+            figs = _rom_figure(r, figures, content.experiments) if kind == "rom" else None
+            for fig in figs or _copy_figures(r, figures):
                 md += [f"![{fig.stem}](figures/{fig.name})", ""]
             sources = s.get("experiment_sources")
+            if figs:
+                sources = sorted({*(sources or []),
+                                  *(p.source for p in content.experiments
+                                    if p.stage == s.get("stage"))})
             if sources:
                 md += ["Experimental data: " + "; ".join(sources) + ".", ""]
+            if kind == "rom":
+                covered = {p.level for p in content.experiments if p.stage == s.get("stage")}
+                from spinefem.experiments import shipped_rom
+
+                covered |= {p.level for p in shipped_rom(str(s.get("stage")))}
+                md += [f"Note: {missing_rom_note(lv)}." for lv in s.get("rom_deg", {})
+                       if lv not in covered]
+                md += [""] if md[-1] != "" else []
     md += ["## Experimental data (shipped with spinefem)", "",
            "- Intact L4-L5 ROM at 10 N m: Yamamoto I, Panjabi MM, Crisco T, Oxland T. Spine "
            "1989;14:1256-60.",
@@ -608,8 +669,13 @@ def build_report(config: Any, out: str | Path, from_dirs: Sequence[str | Path] =
                  run: bool = False, stress: bool = True, directions: Sequence[str] | None = None,
                  moment_Nm: float = 10.0, refine: int | None = None, stepwise: bool = False,
                  force: bool = False, stress_segment: str = "L4-S1",
-                 stress_force_N: float = 2000.0) -> ReportContent:
-    """Read (and with ``run``, complete) the studies and write the report (collective)."""
+                 stress_force_N: float = 2000.0,
+                 experiments: Sequence[Any] = ()) -> ReportContent:
+    """Read (and with ``run``, complete) the studies and write the report (collective).
+
+    ``experiments``: more experimental ROM points (:func:`spinefem.experiments.load_rom_csv`)
+    for the table and the ROM figures' notes.
+    """
     from mpi4py import MPI
 
     from spinefem.experiments import DIRECTIONS
@@ -634,7 +700,8 @@ def build_report(config: Any, out: str | Path, from_dirs: Sequence[str | Path] =
                                             refine=refine)
     if not results:
         notes.append("No study results were given (--from) or run (--run).")
-    content = ReportContent(results, acceptance_rows(results), stress_record, notes)
+    content = ReportContent(results, acceptance_rows(results, experiments), stress_record,
+                            notes, list(experiments))
     if comm.rank == 0:
         write_report(path, content, config)
     comm.barrier()

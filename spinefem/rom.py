@@ -113,11 +113,16 @@ def summary_rom(curves: Sequence[RomCurve]) -> tuple[dict, dict]:
 
 def plot_rom(curves: Sequence[RomCurve], experiments: Sequence[RomPoint], path: str | Path,
              title: str = "") -> None:
-    """Moment-rotation curves of the model beside the experimental points, with sources."""
+    """Moment-rotation curves of the model beside the experimental points, with sources.
+
+    A level without any experimental point says so under the panels (and what to add).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from spinefem.experiments import missing_rom_note
 
     levels = sorted({c.level for c in curves})
     directions = [d for d in ("flexion", "extension", "lateral_bending_left",
@@ -144,9 +149,13 @@ def plot_rom(curves: Sequence[RomCurve], experiments: Sequence[RomPoint], path: 
             ax.set_ylabel("moment (N m)")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=6)
+    notes = [missing_rom_note(level) for level in levels
+             if not any(p.level == level for p in experiments)]
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    if notes:
+        fig.text(0.01, 0.01, "\n".join(notes), fontsize=7, va="bottom")
+    fig.tight_layout(rect=(0.0, 0.05 * len(notes) / len(levels), 1.0, 1.0))
     fig.savefig(path, dpi=120)
     plt.close(fig)
 

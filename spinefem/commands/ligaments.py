@@ -124,13 +124,27 @@ def operating_points(directory: str | Path) -> list[dict[str, Any]]:
     return out
 
 
+PINTAR_SOURCE = ("Pintar et al. 1992, J Biomech 25:1351 (mean stiffness and failure strain per "
+                 "ligament and level, via the AnyBody repository; ITL from Chazal et al. 1985; "
+                 "no CL data)")
+
+
 def plot_ligaments(curves: list[dict[str, Any]], points: list[dict[str, Any]],
                    path: str | Path, source: str = "") -> None:
-    """One panel per ligament: force against elongation per level, operating points as dots."""
+    """One panel per ligament: force against elongation per level, and the experiment.
+
+    Operating points of ROM runs as dots; Pintar et al. 1992's mean stiffness of each ligament
+    and level as a dashed line from the slack point to the failure elongation (cross; no CL
+    data).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from spinefem.ligaments import pintar1992_measurements
+
+    measured = pintar1992_measurements()
 
     names = list(dict.fromkeys(c["ligament"] for c in curves))
     levels = list(dict.fromkeys(c["level"] for c in curves))
@@ -155,6 +169,16 @@ def plot_ligaments(curves: list[dict[str, Any]], points: list[dict[str, Any]],
         ax.set_xlim(0.0, xmax)
         shown = [f for c in curves if c["ligament"] == name
                  for f in np.asarray(c["force_N"])[np.asarray(c["elongation_mm"]) <= xmax]]
+        for level in levels:
+            if (name, level) not in measured:
+                continue
+            k, d_fail = measured[(name, level)]
+            d_end = min(d_fail, xmax)
+            ax.plot([0.0, d_end], [0.0, k * d_end], "--", lw=1, color=colours[level],
+                    label=f"Pintar 1992 {level}: {k:g} N/mm")
+            if d_fail <= xmax:
+                ax.plot([d_fail], [k * d_fail], "x", color=colours[level])
+            shown.append(k * d_end)
         ax.set_ylim(0.0, 1.05 * max(shown or [1.0]) + 1e-9)
         ax.set_title(f"{name} ({PAPER_LABELS.get(name, name)})", fontsize=9)
         ax.set_xlabel("elongation beyond slack (mm)")
@@ -212,7 +236,7 @@ def write_ligaments(config: Any, out: Path, levels: tuple[str, ...],
                "levels": list(levels), "max_elongation_mm": max_elongation_mm,
                "ligaments": table, "from_rom": [str(d) for d in from_rom],
                "operating_points": len(ops), "figure": "ligaments.png",
-               **provenance(config)}
+               "experiment_sources": [PINTAR_SOURCE], **provenance(config)}
     atomic_write_json(out / "summary.json", summary)
     return summary
 

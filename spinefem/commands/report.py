@@ -9,7 +9,10 @@ compresses it (--stress-force-N) and plots the stress in a mid-height section of
 
 Table (L4-L5): intact ROM at 10 N*m vs Yamamoto et al. 1989 (+-20 %), disc alone at 2.5, 5, 7.5
 and 10 N*m vs Han et al. 2010 (+-30 %), nucleus pressure under 2000 N vs Adams et al. 1996
-(mean +- SD), unloaded pressure vs Wilke et al. 1999 (0.05-0.2 MPa).
+(mean +- SD), unloaded pressure vs Wilke et al. 1999 (0.05-0.2 MPa). With --experiments CSV
+(e.g. L5-S1 curves, which spinefem does not ship), every point at 2.5 N*m or more is compared
+with the model curve of its stage and level (+-30 % for the disc alone, +-20 % otherwise; rows
+of another level than L4-L5 are marked predictions) and drawn in the ROM figures.
 
 Writes DIR/report.md, DIR/report.json (the table and provenance) and DIR/figures/*.png.
 """
@@ -33,6 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="peak moment of the ROM studies run by --run (default 10)")
     parser.add_argument("--refine", type=int, default=None,
                         help="mesh refinement of the studies run here (default: the config's)")
+    parser.add_argument("--experiments", metavar="CSV", action="append", default=[],
+                        help="more experimental ROM data (format of spinefem/data/rom_*.csv, "
+                        "rows without a stage column are intact), e.g. L5-S1 curves; compared "
+                        "in the table at moments >= 2.5 N*m and drawn in the ROM figures; may "
+                        "be repeated")
     parser.add_argument("--stress", action=argparse.BooleanOptionalAction, default=True,
                         help="make the mid-height stress section picture (default on)")
     parser.add_argument("--stress-segment", choices=["L4-L5", "L5-S1", "L4-S1"],
@@ -45,11 +53,13 @@ def run(args: argparse.Namespace) -> int:
     """Write the validation report."""
     from spinefem.config import load_config
     from spinefem.errors import InputError
+    from spinefem.experiments import load_rom_csv
     from spinefem.protocols import parse_directions
     from spinefem.report import build_report
 
     config = load_config(args.config)
     directions = parse_directions(args.directions)
+    experiments = [p for path in args.experiments for p in load_rom_csv(path, stage="intact")]
     if not 0 < args.moment_Nm <= 50:
         raise InputError(f"--moment-Nm {args.moment_Nm:g} is out of range (0, 50] N*m")
     if not 0 <= args.stress_force_N <= 10000:
@@ -59,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                            stress=args.stress, directions=directions, moment_Nm=args.moment_Nm,
                            refine=args.refine, stepwise=args.run_stepwise, force=args.force,
                            stress_segment=args.stress_segment,
-                           stress_force_N=args.stress_force_N)
+                           stress_force_N=args.stress_force_N, experiments=experiments)
     from mpi4py import MPI
 
     if MPI.COMM_WORLD.rank == 0:

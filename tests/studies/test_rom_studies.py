@@ -142,6 +142,7 @@ def test_ligament_curves_match_the_segment_states(stepwise_dir, workdir):
     assert (out / "ligaments.png").stat().st_size > 1000
     summary = json.loads((out / "summary.json").read_text())
     assert summary["study"] == "ligaments" and "config" in summary
+    assert any("Pintar" in s for s in summary["experiment_sources"])
     _, ops = _read_csv(out / "operating_points.csv")
     assert {r["stage"] for r in ops} == {"facets", "intact"}  # the stages with ligaments
     checked = 0
@@ -207,6 +208,55 @@ def test_acceptance_verdicts(tmp_path):
     assert unloaded.model == pytest.approx(0.12) and unloaded.passed is True
     pressure = next(r for r in acceptance_rows([good]) if "2000 N" in r.quantity)
     assert pressure.model is None and pressure.passed is None
+
+
+@pytest.mark.serial
+def test_user_experiments_add_rows_and_are_drawn(tmp_path):
+    """report --experiments: L5-S1 points become prediction rows (at >= 2.5 N*m), compared
+    with the L5-S1 curve of their stage, and the ROM figure is redrawn with them."""
+    from spinefem.experiments import load_rom_csv, missing_rom_note
+    from spinefem.report import ReportContent, write_report
+
+    path = tmp_path / "l5s1"
+    path.mkdir()
+    lines = [",".join(ROM_COLUMNS)]
+    for moment, rot in ((1.0, 1.0), (5.0, 4.0), (10.0, 8.0)):
+        lines.append(f"L5-S1,flexion,intact,{moment},{rot},0,0,0")
+    (path / "rom.csv").write_text("\n".join(lines) + "\n")
+    result = Result("rom", path, {"segment": "L5-S1", "stage": "intact",
+                                  "rom_deg": {"L5-S1": {"flexion": 8.0}}})
+    data = tmp_path / "guan.csv"
+    data.write_text("# test data\n# made-up points for this test\n"
+                    "level,direction,moment_Nm,rotation_deg\n"
+                    "L5-S1,flexion,1,0.5\nL5-S1,flexion,10,9.0\nL5-S1,flexion,5,6.0\n")
+    points = load_rom_csv(data, stage="intact")
+    rows = [r for r in acceptance_rows([result], points) if "L5-S1" in r.quantity]
+    assert [r.case for r in rows] == ["flexion at 10 N m", "flexion at 5 N m"]  # 1 N*m left out
+    assert all("prediction" in r.quantity for r in rows)
+    ten, five = rows
+    assert ten.model == pytest.approx(8.0) and ten.passed is True  # -11 % within 20 %
+    assert five.model == pytest.approx(4.0) and five.passed is False  # -33 %
+    out = tmp_path / "report"
+    out.mkdir()
+    text = write_report(out, ReportContent(results=[result], rows=rows, experiments=points))
+    assert "made-up points for this test" in text
+    assert (out / "figures" / "rom_l5s1_rom.png").stat().st_size > 1000
+    assert missing_rom_note("L5-S1") not in text  # the level has data now
+    text = write_report(out, ReportContent(results=[result], rows=[]))
+    assert missing_rom_note("L5-S1") in text and "Guan" in missing_rom_note("L5-S1")
+
+
+@pytest.mark.serial
+def test_report_rejects_a_malformed_experiments_file(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("level,direction,moment_Nm,rotation_deg\nL5-S1,flexion,ten,9\n")
+    with pytest.raises(SystemExit) as exc:
+        main(["-q", "report", "--config", COARSE, "--out", str(tmp_path / "r"), "--no-stress",
+              "--experiments", str(bad)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad.csv:2" in err[0] and "moment_Nm" in err[0]
+    assert not (tmp_path / "r").exists()
 
 
 @pytest.mark.serial
