@@ -80,6 +80,10 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 LEVELS = ("L4-L5", "L5-S1")
+#: how the error of a posture stopped by the time budget begins (--resume continues it)
+TIMED_OUT = "stopped by the time budget"
+#: load fractions every posture ramp lands on (results recorded, states saved for --resume)
+MARKS = (0.25, 0.5, 0.75, 1.0)
 _WILKE = "Wilke et al. 1999, Spine 24:755 (in vivo L4-L5, one subject)"
 
 
@@ -393,7 +397,10 @@ class LiftingModel:
             loosened to ``options.solver_rtol``/``solver_atol`` if tighter.
         comm: communicator of the Segment.
         options: :class:`LiftingOptions`.
-        marks: load fractions every ramp lands on (results recorded at each).
+        marks: load fractions every ramp lands on (results recorded at each; the states
+            there are the points a ramp can be continued from, :meth:`run_posture`).
+        swollen: a directory for the swollen state: loaded from it when it holds one that fits
+            this model (no swelling solve), otherwise written there after the swelling.
 
     Collective on ``comm``; every method returns the same values on every rank.
 
@@ -401,8 +408,10 @@ class LiftingModel:
 
     def __init__(self, config: Any = None, comm: MPI.Comm = MPI.COMM_WORLD,
                  options: LiftingOptions | None = None,
-                 marks: Sequence[float] = (0.25, 0.5, 0.75, 1.0)) -> None:
+                 marks: Sequence[float] = MARKS,
+                 swollen: Any = None) -> None:
         from spinefem.segment import Segment
+        from spinefem.study import load_mark_state, save_mark_state
 
         self.options = options or LiftingOptions()
         self.marks = sorted({float(m) for m in marks} | {1.0})
@@ -421,7 +430,12 @@ class LiftingModel:
         self.config = config
         self.seg = seg = Segment(config, segment="L4-S1", stage="intact", comm=comm)
         self.geometry = _geometry(seg)
-        seg.swell()
+        if swollen is not None and load_mark_state(seg, swollen) is not None:
+            log.info("lifting model: the swollen state loaded from %s", swollen)
+        else:
+            seg.swell()
+            if swollen is not None:
+                save_mark_state(seg, swollen)
         self._swollen = seg.checkpoint()
         self.idp_swollen = seg.nucleus_pressure()
         self._probe = _Probe(seg)
@@ -451,19 +465,40 @@ class LiftingModel:
 
     def run_posture(self, posture: PostureLoads,
                     callback: Callable[[dict[str, Any]], None] | None = None,
-                    deadline: float | None = None) -> PostureResult:
+                    deadline: float | None = None,
+                    on_mark: Callable[[int, dict[str, Any]], None] | None = None,
+                    resume: dict[str, Any] | None = None) -> PostureResult:
         """Ramp the loads of one posture from the swollen state; measure at the end (or stop).
 
         ``deadline`` (time.time() seconds, rank 0's clock): the ramp stops after the first
         increment converged past it and the posture is reported at that load fraction.
+
+        ``on_mark(k, progress)`` is called (collectively) at each converged mark
+        ``self.marks[k - 1]`` below 1, with what a continuation needs besides the model state
+        (``load_factor``, ``increments`` so far, ``iterations`` so far). ``resume``: such a
+        ``progress`` plus ``state_dir``, a model state saved at that mark
+        (:func:`spinefem.study.save_mark_state`); the ramp continues from there, with the same
+        numbers as an uninterrupted one (if the state does not fit, the posture starts again).
         """
+        from spinefem.study import load_mark_state
+
         seg = self.seg
-        seg.restore(self._swollen)
         applied = self.loads(posture)
         bodies = {n: seg.bodies[n] for n in ("L4", "L5")}
-        for b in bodies.values():
-            b.free()
         increments: list[dict[str, Any]] = []
+        lam0, its_before = 0.0, 0
+        if resume is not None and load_mark_state(seg, resume["state_dir"]) is not None:
+            # the bodies' modes and loads, the followers and lambda are those of the mark
+            increments = [dict(r) for r in resume["increments"]]
+            lam0, its_before = float(resume["load_factor"]), int(resume["iterations"])
+            log.info("posture %d: continuing from lambda = %.4g", posture.index, lam0)
+        else:
+            if resume is not None:
+                log.info("posture %d: the saved state does not fit this model (another number "
+                         "of ranks?); the posture starts again", posture.index)
+            seg.restore(self._swollen)
+            for b in bodies.values():
+                b.free()
 
         c = self.options.compression_first
 
@@ -489,8 +524,8 @@ class LiftingModel:
                 callback(row)
 
         solver = seg.solver
-        solver.load_factor = 0.0
-        its0 = solver.total_iterations
+        solver.load_factor = lam0
+        its0 = solver.total_iterations - its_before
         start = time.perf_counter()
         error = ""
         timed_out = [False]
@@ -501,12 +536,17 @@ class LiftingModel:
             return timed_out[0]
 
         try:
-            for mark in self.marks:
+            for k, mark in enumerate(self.marks, start=1):
                 if mark > solver.load_factor + 1e-12 and not timed_out[0]:
                     solver.solve_path(apply, end=mark, callback=record, stop=stop,
                                       control="lifting")
+                    if (on_mark is not None and mark < 1.0
+                            and abs(solver.load_factor - mark) <= 1e-12):
+                        on_mark(k, {"load_factor": float(solver.load_factor),
+                                    "increments": [dict(r) for r in increments],
+                                    "iterations": int(solver.total_iterations - its0)})
             if timed_out[0] and solver.load_factor < 1.0 - 1e-12:
-                error = f"stopped by the time budget at lambda = {solver.load_factor:.4g}"
+                error = f"{TIMED_OUT} at lambda = {solver.load_factor:.4g}"
                 log.warning("posture %d: %s", posture.index, error)
         except ConvergenceError as exc:
             error = str(exc).splitlines()[0] if str(exc) else "ConvergenceError"
@@ -568,20 +608,30 @@ def run_task(task: Task, out: Any, config: Any = None, comm: MPI.Comm = MPI.COMM
              fe: bool = True, options: LiftingOptions | None = None,
              params: LoadModelParameters | None = None, force: bool = False,
              model: LiftingModel | None = None,
-             max_seconds: float | None = None) -> dict[str, Any]:
+             max_seconds: float | None = None, resume: bool = False) -> dict[str, Any]:
     """Run a task and write ``out``: summary.json, postures CSV, one CSV per posture, figures.
 
     Returns the summary (the same on every rank). ``model`` reuses a built LiftingModel.
     With ``fe=False`` only the load model runs (``idp_MPa`` and the sector peaks are absent).
     ``max_seconds``: wall-time budget from the call; a ramp still running then stops at its
     last converged increment and is reported as not converged (``error`` says so).
+
+    While it runs, ``out/cases`` holds the run record ``lifting.json`` (its options), one
+    record ``posture_<i>.json`` per posture, the swollen state (``swelling.state``) and the
+    state at the last converged mark of the posture being solved (``posture_<i>.state<k>``),
+    each written then renamed. ``resume``: continue the run in ``out`` (the same options, else
+    an InputError): completed postures (converged or not) are kept, an interrupted one (killed,
+    or stopped by the time budget) continues from its last mark, with the same numbers as an
+    uninterrupted run. Once every posture is complete the states are removed.
     """
     from pathlib import Path
 
     from spinefem.outputs import atomic_write_csv, atomic_write_json, prepare_output_dir, provenance
+    from spinefem.study import remove_states, save_mark_state
 
     options = options or (model.options if model is not None else LiftingOptions())
-    out = prepare_output_dir(out, force=force, comm=comm)
+    out = prepare_output_dir(out, force=force, resume=resume, comm=comm)
+    cases = Path(out) / "cases"
     if model is not None:
         config = model.config
     elif config is None:
@@ -591,17 +641,49 @@ def run_task(task: Task, out: Any, config: Any = None, comm: MPI.Comm = MPI.COMM
     start = time.perf_counter()
     deadline = None if max_seconds is None else time.time() + float(max_seconds)
     postures = loads_for_task(task, params)
+    run_params = _run_params(task, config, fe, options, params,
+                             model.marks if model is not None else MARKS if fe else None)
+    stored, previous = _stored_postures(cases, run_params, resume, comm)
     summary: dict[str, Any] = {"task": task.to_dict(), "fe": bool(fe), "postures": []}
     results: list[PostureResult | None] = []
-    if fe and model is None:
-        model = LiftingModel(config, comm=comm, options=options)
+    todo = [pl for pl in postures if not (stored.get(pl.index) or {}).get("complete")]
+    if fe and model is None and todo:
+        model = LiftingModel(config, comm=comm, options=options, swollen=cases / "swelling.state")
+    interrupted = False
     for pl in postures:
         entry: dict[str, Any] = {"index": pl.index, "posture": pl.to_dict()["posture"],
                                  "load_distance_mm": pl.load_distance_mm,
                                  "loads": load_model_summary(pl)}
+        record = stored.get(pl.index) or {}
+        name = f"posture_{pl.index}"
         res = None
+        if record.get("complete"):
+            entry = record["entry"]
+            if fe and comm.rank == 0:
+                increments = record["increments"]
+                atomic_write_csv(Path(out) / f"{name}.csv",
+                                 list(increments[0]) if increments else ["load_factor"],
+                                 [list(r.values()) for r in increments])
+            summary["postures"].append(entry)
+            log.info("posture %d kept from the earlier run", pl.index)
+            continue
         if fe:
-            res = model.run_posture(pl, deadline=deadline)
+            resume_from = None
+            if record.get("resume"):
+                resume_from = {**record["resume"],
+                               "state_dir": cases / record["resume"]["state_dir"]}
+
+            def save(k: int, progress: dict[str, Any], pl=pl, name=name) -> None:
+                state = f"{name}.state{k}"
+                save_mark_state(model.seg, cases / state)
+                if comm.rank == 0:
+                    atomic_write_json(cases / f"{name}.json",
+                                      {"complete": False, "index": pl.index,
+                                       "resume": {"state_dir": state, "mark": k, **progress}})
+                    remove_states(cases, name, keep=state)
+                _after_mark(pl.index, k)
+
+            res = model.run_posture(pl, deadline=deadline, on_mark=save, resume=resume_from)
             entry.update({"converged": res.converged, "load_factor": res.load_factor,
                           "error": res.error, "seconds": res.seconds,
                           "iterations": res.iterations, "idp_MPa": res.idp_MPa,
@@ -615,6 +697,14 @@ def run_task(task: Task, out: Any, config: Any = None, comm: MPI.Comm = MPI.COMM
                 rows = [list(r.values()) for r in res.increments]
                 header = list(res.increments[0]) if res.increments else ["load_factor"]
                 atomic_write_csv(Path(out) / f"posture_{pl.index}.csv", header, rows)
+        # a posture stopped by the time budget stays open (--resume continues it)
+        open_ = res is not None and res.error.startswith(TIMED_OUT)
+        interrupted = interrupted or open_
+        if comm.rank == 0 and not open_:
+            atomic_write_json(cases / f"{name}.json",
+                              {"complete": True, "index": pl.index, "entry": entry,
+                               "increments": res.increments if res is not None else []})
+            remove_states(cases, name)
         results.append(res)
         summary["postures"].append(entry)
         log.info("posture %d done", pl.index)
@@ -634,7 +724,7 @@ def run_task(task: Task, out: Any, config: Any = None, comm: MPI.Comm = MPI.COMM
                          "sources": {f.name: f.metadata.get("source", "")
                                      for f in dataclasses.fields(options.limits)}}
     summary["options"] = {"axial_moment_cap_Nm": options.axial_moment_cap_Nm}
-    mesh = None
+    mesh = (previous or {}).get("mesh")  # all postures kept: the model was not built
     if model is not None:
         mesh = {"dofs": model.dofs, "refine": model.seg.refine,
                 "setup_seconds": model.setup_seconds,
@@ -643,6 +733,10 @@ def run_task(task: Task, out: Any, config: Any = None, comm: MPI.Comm = MPI.COMM
     summary["provenance"] = provenance(config, mesh=mesh, comm=comm)
     if comm.rank == 0:
         atomic_write_json(Path(out) / "summary.json", summary)
+        if not interrupted:
+            atomic_write_json(cases / "lifting.json", {"params": run_params, "complete": True,
+                                                       "mesh": mesh})
+            remove_states(cases, "swelling")
         header = ["posture", "kind", "trunk_flexion_deg", "load_distance_mm", "level",
                   "compression_N", "shear_N", "moment_Nm", "idp_MPa", "fibre_stretch_max",
                   "converged", "load_factor"]
@@ -665,6 +759,66 @@ def run_task(task: Task, out: Any, config: Any = None, comm: MPI.Comm = MPI.COMM
             log.warning("figures not written: %s", exc)
     comm.Barrier()
     return summary
+
+
+def _after_mark(posture: int, mark: int) -> None:
+    """Called once the state of a posture's mark is on disk (a hook for tests of interruption)."""
+
+
+def _run_params(task: Task, config: Any, fe: bool, options: LiftingOptions,
+                params: LoadModelParameters | None, marks: Sequence[float] | None
+                ) -> dict[str, Any]:
+    """What defines a lifting run (checked on --resume), as JSON-ready values."""
+    import hashlib
+    import json
+
+    from spinefem.config import config_to_dict
+
+    text = json.dumps(config_to_dict(config), sort_keys=True, default=str)
+    record = {"task": task.to_dict(), "fe": bool(fe), "options": dataclasses.asdict(options),
+              "load_model": dataclasses.asdict(params or LoadModelParameters()),
+              "marks": None if marks is None else list(marks),
+              "config_sha256": hashlib.sha256(text.encode()).hexdigest()}
+    return json.loads(json.dumps(record, default=str))
+
+
+def _stored_postures(cases: Any, run_params: dict[str, Any], resume: bool, comm: MPI.Comm
+                     ) -> tuple[dict[int, dict[str, Any]], dict[str, Any] | None]:
+    """The posture records of the run in ``cases`` to keep or continue, and its run record.
+
+    Collective. Without ``resume`` the earlier records and states are removed and the run
+    record is written. With it, a run record of other options is an InputError (every rank).
+    """
+    import json
+
+    from spinefem.outputs import atomic_write_json
+    from spinefem.study import remove_states
+
+    error, stored, previous = None, {}, None
+    if comm.rank == 0:
+        cases.mkdir(exist_ok=True)
+        run_file = cases / "lifting.json"
+        previous = json.loads(run_file.read_text()) if resume and run_file.exists() else None
+        if previous is not None and previous.get("params") != run_params:
+            old = previous.get("params") or {}
+            differ = sorted(k for k in {*old, *run_params} if old.get(k) != run_params.get(k))
+            error = InputError(f"--resume: {run_file} was run with other options (they differ "
+                               f"in: {', '.join(differ)}); use another --out, or --force to "
+                               "start again")
+        elif previous is not None:
+            for path in sorted(cases.glob("posture_*.json")):
+                data = json.loads(path.read_text())
+                stored[int(data["index"])] = data
+        else:
+            for path in cases.glob("posture_*.json"):
+                path.unlink()
+            remove_states(cases, "posture_*")
+            remove_states(cases, "swelling")
+            atomic_write_json(run_file, {"params": run_params, "complete": False})
+    error = comm.bcast(error, root=0)
+    if error is not None:
+        raise error
+    return comm.bcast((stored, previous), root=0)
 
 
 def plot_posture(task: Task, postures: Sequence[PostureLoads], path: Any) -> None:
@@ -758,7 +912,7 @@ def study_main(canonical: str, argv: Sequence[str] | None = None) -> dict[str, A
     """Command line of the ``studies/`` scripts: one canonical task to ``--out``.
 
     Options: ``--config FILE``, ``--out DIR`` (default results/lifting/<task>), ``--no-fe``,
-    ``--force``, ``--axial-moment-cap-Nm``.
+    ``--force``, ``--resume``, ``--axial-moment-cap-Nm``, ``--max-minutes``.
     """
     import argparse
 
@@ -770,6 +924,8 @@ def study_main(canonical: str, argv: Sequence[str] | None = None) -> dict[str, A
     parser.add_argument("--out", default=f"results/lifting/{canonical}")
     parser.add_argument("--fe", action=argparse.BooleanOptionalAction, default=True)
     parser.add_argument("--force", action="store_true")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --out (see spinefem lifting --help)")
     parser.add_argument("--axial-moment-cap-Nm", type=float, default=10.0)
     parser.add_argument("--max-minutes", type=float, default=None,
                         help="wall-time budget; a ramp still running then stops and is "
@@ -779,5 +935,5 @@ def study_main(canonical: str, argv: Sequence[str] | None = None) -> dict[str, A
     task = Task.canonical(canonical)
     return run_task(task, args.out, config=load_config(args.config), fe=args.fe,
                     options=LiftingOptions(axial_moment_cap_Nm=args.axial_moment_cap_Nm),
-                    force=args.force,
+                    force=args.force, resume=args.resume,
                     max_seconds=None if args.max_minutes is None else 60.0 * args.max_minutes)

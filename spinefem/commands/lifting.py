@@ -9,6 +9,16 @@ Writes DIR/summary.json (loads, idp_MPa, sector peaks, limits and margins, prove
 DIR/postures.csv, DIR/posture_<i>.csv (every increment of each posture), DIR/posture.png
 (sketch with the forces) and DIR/sectors.png (bar charts by sector). A ramp that does not
 converge is reported at its last converged load fraction (exit code 3).
+
+Each posture's ramp lands on the load fractions 0.25, 0.5, 0.75 and 1. While it runs,
+DIR/cases holds the run record (lifting.json: the options), one record per posture
+(posture_<i>.json), the swollen state (swelling.state) and the model state at the last of
+those fractions the current posture reached (posture_<i>.state<k>), each written then renamed.
+--resume continues the run in DIR: completed postures are kept (converged or not), an
+interrupted one (killed, or stopped by --max-minutes) continues from its last saved fraction
+with the same numbers as an uninterrupted run (on the same number of ranks; otherwise it starts
+again), and the swelling is not solved again. The states are removed once every posture is
+complete. --resume with other options than the stored run is an error (exit code 2).
 """
 
 from __future__ import annotations
@@ -42,7 +52,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "spinefem/lifting.py)")
     parser.add_argument("--max-minutes", type=float, default=None,
                         help="wall-time budget: a ramp still running then stops and is reported "
-                             "at its last converged load fraction (exit code 3)")
+                             "at its last converged load fraction (exit code 3); --resume "
+                             "continues it")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --out (same options): completed postures "
+                             "are kept, an interrupted one continues from its last saved load "
+                             "fraction (states in DIR/cases, removed once complete)")
 
 
 def build_task(args: argparse.Namespace):
@@ -70,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
                else LiftingOptions(axial_moment_cap_Nm=args.axial_moment_cap_Nm))
     config = load_config(args.config)
     summary = run_task(task, args.out, config=config, fe=args.fe, options=options,
-                       force=args.force,
+                       force=args.force, resume=args.resume,
                        max_seconds=None if args.max_minutes is None else 60.0 * args.max_minutes)
     log = logging.getLogger(__name__)
     for p in summary["postures"]:

@@ -68,7 +68,7 @@ def _without_timings(obj):
 
 
 def _close(a, b, rtol: float, where: str) -> None:
-    """a == b, floats within ``rtol`` (relative) and NaN equal to NaN."""
+    """a == b; floats within ``rtol`` of max(|a|, 1e-3) (round-off about zero), NaN == NaN."""
     if isinstance(a, dict):
         assert isinstance(b, dict) and a.keys() == b.keys(), where
         for k in a:
@@ -78,7 +78,7 @@ def _close(a, b, rtol: float, where: str) -> None:
         for i, (x, y) in enumerate(zip(a, b, strict=True)):
             _close(x, y, rtol, f"{where}[{i}]")
     elif isinstance(a, float) and isinstance(b, float) and rtol > 0:
-        assert (math.isnan(a) and math.isnan(b)) or abs(a - b) <= rtol * max(abs(a), 1e-12), \
+        assert (math.isnan(a) and math.isnan(b)) or abs(a - b) <= rtol * max(abs(a), 1e-3), \
             (where, a, b)
     else:
         assert a == b or (a != a and b != b), (where, a, b)
@@ -99,9 +99,11 @@ def _cells(path: Path) -> list[list]:
 
 
 def _same_files(a: Path, b: Path, names: list[str], ranks: int = 1) -> None:
-    """The files of ``a`` and ``b`` agree: byte for byte (JSON: but for timings) serially; to
-    1e-10 relative on 2 ranks (1e-9 in the CSV tables, printed to 10 digits), where two
-    uninterrupted runs already differ in the last bits (MPI reductions, MUMPS)."""
+    """The files of ``a`` and ``b`` agree: exactly serially (JSON: but for the timings).
+
+    On 2 ranks to 1e-10 relative (1e-9 in the CSV tables, printed to 10 digits): two
+    uninterrupted runs there already differ in the last bits.
+    """
     for name in names:
         if name.endswith(".json"):
             _close(_without_timings(json.loads((a / name).read_text())),
