@@ -9,8 +9,15 @@ reduced and intact); its Fig. 9 is ``--segment L4-S1 --stages intact --quantity 
 Writes DIR/disc_response.csv (level,stage,direction,moment_Nm,rotation_deg,idp_MPa,
 height_loss_mm,bulge_<sector>_mm...,bulge_lateral_max_mm; one row per converged increment and
 level), DIR/summary.json (values at the peak moment, provenance), DIR/bulge.png and/or
-DIR/idp.png, and DIR/cases/<stage>_<direction>.json (--resume skips the completed cases).
+DIR/idp.png, and DIR/cases/<stage>_<direction>.json (one record per case).
 No experimental bulge or IDP-under-moment numbers are shipped; the figures and summary say so.
+
+While a case runs, the model state at each pure moment it records below the peak (1, 2.5, 5,
+... N*m) is saved to DIR/cases/<stage>_<direction>.state<k> (written then renamed; only the
+latest is kept, and a completed case removes it). --resume keeps the completed cases and
+continues an interrupted one from its last saved moment, with the same numbers as an
+uninterrupted run (on the same number of ranks; otherwise the case starts again).
+--resume with other options than the stored run is an error (exit code 2).
 """
 
 from __future__ import annotations
@@ -38,7 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--swelling-dT", type=float, default=None,
                         help="swelling pre-step size in degC (default: the configuration's)")
     parser.add_argument("--resume", action="store_true",
-                        help="continue a run in --out: completed cases are kept")
+                        help="continue the run in --out (same options): completed cases are "
+                             "kept, an interrupted one continues from its last saved moment "
+                             "(states in DIR/cases, removed once complete)")
 
 
 def run(args: argparse.Namespace) -> int:
