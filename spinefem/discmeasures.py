@@ -691,7 +691,7 @@ class CompressionStudy:
         import time
 
         from spinefem.outputs import atomic_write_json, prepare_output_dir
-        from spinefem.study import remove_states, run_cases
+        from spinefem.study import remove_states, remove_temporaries, run_cases
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
@@ -703,6 +703,7 @@ class CompressionStudy:
             if comm.rank == 0:
                 (path / "cases").mkdir(exist_ok=True)
                 if resume:
+                    remove_temporaries(path, path / "cases")
                     try:
                         done = _check_resume(path, "compression", self.params)
                     except Exception as exc:  # raised on every rank below
@@ -1077,7 +1078,7 @@ class DiscResponseStudy:
         import time
 
         from spinefem.outputs import atomic_write_json, prepare_output_dir
-        from spinefem.study import remove_states, run_cases
+        from spinefem.study import remove_states, remove_temporaries, run_cases
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
@@ -1089,6 +1090,8 @@ class DiscResponseStudy:
             error = None
             if comm.rank == 0:
                 (path / "cases").mkdir(exist_ok=True)
+                if resume:
+                    remove_temporaries(path, path / "cases")
                 try:
                     for case in self.cases:
                         if not resume:  # a fresh run (--force): no earlier state may remain

@@ -792,11 +792,13 @@ def _stored_postures(cases: Any, run_params: dict[str, Any], resume: bool, comm:
     import json
 
     from spinefem.outputs import atomic_write_json
-    from spinefem.study import remove_states
+    from spinefem.study import remove_states, remove_temporaries
 
     error, stored, previous = None, {}, None
     if comm.rank == 0:
         cases.mkdir(exist_ok=True)
+        if resume:
+            remove_temporaries(cases.parent, cases)
         run_file = cases / "lifting.json"
         previous = json.loads(run_file.read_text()) if resume and run_file.exists() else None
         if previous is not None and previous.get("params") != run_params:

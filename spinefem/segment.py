@@ -662,8 +662,9 @@ class Segment:
                     continue
                 base = theta()
                 body.prescribe(k, base)
-                below: list[tuple[float, float]] = [(base, 0.0 if not states else
-                                                     states[-1].load)]
+                # the moment at the base: the last mark's (kept, or resumed from), else zero
+                below: list[tuple[float, float]] = [(base, states[-1].load if states else
+                                                     done if np.isfinite(done) else 0.0)]
                 crossed: list[Any] = []
 
                 def record(rec, target=target, below=below, crossed=crossed) -> None:

@@ -19,7 +19,8 @@ from mpi4py import MPI
 
 from spinefem.errors import InputError
 
-__all__ = ["load_mark_state", "remove_states", "run_cases", "save_mark_state"]
+__all__ = ["load_mark_state", "remove_states", "remove_temporaries", "run_cases",
+           "save_mark_state"]
 
 def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
               ranks_per_case: int = 1, comm: MPI.Comm = MPI.COMM_WORLD) -> list[Any]:
@@ -121,3 +122,16 @@ def remove_states(cases: Any, stem: str, keep: str | None = None) -> None:
     for path in Path(cases).glob(f"{stem}.state*"):
         if path.name != keep and path.is_dir():
             shutil.rmtree(path, ignore_errors=True)
+
+
+def remove_temporaries(*directories: Any) -> None:
+    """Remove the temporary files of writes a killed run left in ``directories`` (one rank).
+
+    :func:`spinefem.outputs.atomic_write_bytes` writes ``.NAME.tmp-PID`` beside ``NAME`` and
+    renames it; a run killed in between leaves it behind. Call before a resumed run writes.
+    """
+    from pathlib import Path
+
+    for directory in directories:
+        for path in Path(directory).glob(".*.tmp-*"):
+            path.unlink(missing_ok=True)

@@ -17,10 +17,12 @@ import sys
 import spinefem  # noqa: F401  (orders the FEniCSx stack before mpi4py)
 
 
-def _kill() -> None:
+def _kill(any_rank: bool = False) -> None:
+    """SIGKILL this process: on rank 0 of a model spread over all ranks (the one that writes the
+    record), or on whichever rank runs the case (``any_rank``: one rank per case)."""
     from mpi4py import MPI
 
-    if MPI.COMM_WORLD.rank == 0:
+    if any_rank or MPI.COMM_WORLD.rank == 0:
         os.kill(os.getpid(), signal.SIGKILL)
 
 
@@ -52,7 +54,7 @@ def main(argv: list[str]) -> int:
 
         def hook(self, c, m):
             if ("_".join(c), m) == (case, int(mark)):
-                _kill()
+                _kill(any_rank=True)
 
         DiscResponseStudy._after_mark = hook
     else:

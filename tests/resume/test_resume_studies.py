@@ -232,15 +232,19 @@ DISC_RESPONSE = ["disc-response", "--config", str(COARSE), "--segment", "L4-L5",
                  "disc", "--directions", "flexion,lateral_bending_left", "--moment-Nm", "5"]
 
 
-def test_killed_disc_response_resumes_to_the_same_numbers(tmp_path):
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_killed_disc_response_resumes_to_the_same_numbers(tmp_path, ranks):
+    """Serially the kill comes after flexion completed; on 2 ranks the two cases run at once,
+    one per rank, and flexion may or may not have completed when lateral bending is killed."""
     reference = tmp_path / "reference"
-    res = _spinefem(1, [*DISC_RESPONSE, "--out", str(reference)])
+    res = _spinefem(ranks, [*DISC_RESPONSE, "--out", str(reference)])
     assert res.returncode == 0, res.stderr[-2000:]
     out = tmp_path / "killed"
-    killed = _killed(1, "disc-response", "disc_lateral_bending_left:1",
+    killed = _killed(ranks, "disc-response", "disc_lateral_bending_left:1",
                      [*DISC_RESPONSE, "--out", str(out)])
     assert killed.returncode != 0
-    assert json.loads((out / "cases" / "disc_flexion.json").read_text())["complete"]
+    if ranks == 1:
+        assert json.loads((out / "cases" / "disc_flexion.json").read_text())["complete"]
     case = json.loads((out / "cases" / "disc_lateral_bending_left.json").read_text())
     assert case["complete"] is False and case["resume"]["progress"]["moment_Nm"] == 2.5
 
@@ -248,8 +252,8 @@ def test_killed_disc_response_resumes_to_the_same_numbers(tmp_path):
     lines = [line for line in err.splitlines() if line.strip()]
     assert code == 2 and len(lines) == 1 and "moment_Nm = 5.0" in lines[0], err
 
-    resumed = _spinefem(1, [*DISC_RESPONSE, "--out", str(out), "--resume"])
+    resumed = _spinefem(ranks, [*DISC_RESPONSE, "--out", str(out), "--resume"])
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     _same_files(reference, out, ["disc_response.csv", "summary.json",
-                                 "cases/disc_lateral_bending_left.json"])
+                                 "cases/disc_lateral_bending_left.json"], ranks)
     _no_leftovers(out)
