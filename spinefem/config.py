@@ -154,6 +154,12 @@ class Swelling:
     dT: float = param(0.01, "degC", "spinefem: starting value, to be calibrated to the unloaded "
                       "pressure of about 0.1 MPa (Wilke et al. 1999)", bounds=(0.0, 1.0),
                       doc="temperature change of the nucleus; growth stretch 1 + alpha dT")
+    increment: float = param(1.0, "-", "spinefem default: the intact L4-S1 (default mesh) swelled "
+                             "in one increment of 6 Newton iterations, against 7 increments and "
+                             "36 iterations from 0.1, to the same state (1e-12)",
+                             bounds=(1e-3, 1.0),
+                             doc="first load-factor increment of the swelling ramp (a failed "
+                             "one is cut back like any increment)")
 
 
 @dataclass(frozen=True)

@@ -556,7 +556,8 @@ class Segment:
         def apply(lam: float) -> None:
             swelling.value = lam * dT
 
-        states = self._run("swelling", apply, [1.0], dT, callback)
+        states = self._run("swelling", apply, [1.0], dT, callback,
+                           initial_increment=self.config.swelling.increment)
         self.set_neutral()
         return states
 
