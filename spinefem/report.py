@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from spinefem.experiments import missing_rom_note
+from spinefem.experiments import missing_rom_note, shipped_rom
 from spinefem.rom import RomCurve, rotation_at
 
 log = logging.getLogger(__name__)
@@ -190,7 +190,7 @@ def acceptance_rows(results: Sequence[Result],
     of the calibration targets (disc alone 30 %, every other stage 20 %); rows of a level the
     calibration did not use are marked predictions.
     """
-    from spinefem.experiments import pressure_targets, shipped_rom
+    from spinefem.experiments import pressure_targets
 
     rows: list[AcceptanceRow] = []
     for stage, moments, tol, label in (
@@ -471,7 +471,6 @@ def _rom_figure(result: Result, figures: Path, experiments: Sequence[Any]) -> li
     Only the data of the result's stage; None (the run's own figure is copied) without user
     data of that stage or without a rom.csv.
     """
-    from spinefem.experiments import shipped_rom
     from spinefem.rom import plot_rom
 
     csv_path = result.path / "rom.csv"
@@ -602,13 +601,12 @@ def write_report(out: Path, content: ReportContent, config: Any = None) -> str:
             if sources:
                 md += ["Experimental data: " + "; ".join(sources) + ".", ""]
             if kind == "rom":
-                covered = {p.level for p in content.experiments if p.stage == s.get("stage")}
-                from spinefem.experiments import shipped_rom
-
-                covered |= {p.level for p in shipped_rom(str(s.get("stage")))}
-                md += [f"Note: {missing_rom_note(lv)}." for lv in s.get("rom_deg", {})
-                       if lv not in covered]
-                md += [""] if md[-1] != "" else []
+                stage = str(s.get("stage"))
+                covered = {p.level for p in [*shipped_rom(stage), *content.experiments]
+                           if p.stage == stage}
+                missing = [f"Note: {missing_rom_note(lv)}." for lv in s.get("rom_deg", {})
+                           if lv not in covered]
+                md += [*missing, ""] if missing else []
     md += ["## Experimental data (shipped with spinefem)", "",
            "- Intact L4-L5 ROM at 10 N m: Yamamoto I, Panjabi MM, Crisco T, Oxland T. Spine "
            "1989;14:1256-60.",

@@ -6,8 +6,9 @@ and took 20-40 % more iterations). The linear systems K_r dz = -r are solved wit
 symbolic factorisation is reused because the pattern of K_r never changes. With
 ``factorisation = "when_slow"`` (default) the numeric factorisation is reused too: GMRES on the
 current K_r, preconditioned by the LU factors of an earlier one (to ``krylov_rtol``), and a new
-factorisation is made at the first iteration of every increment, after a linear solve that took
-more than ``refactor_iterations``, after a failure and when the constrained dofs change. A GMRES
+factorisation is made at the first iteration of every increment (so after every failed or
+cut-back one too), after a linear solve that took more than ``refactor_iterations`` and when the
+constrained dofs change. A GMRES
 solve that stops unconverged on an old factorisation still gives the Newton step (its iterate),
 and the next tangent is factorised; one that fails on a new factorisation fails the increment.
 Convergence is decided by the residual alone, so the converged states are those of a new
@@ -106,10 +107,11 @@ class SolverParameters:
                                "~70 % of the wall time with one per Newton iteration",
                                choices=("when_slow", "every_iteration"),
                                doc="when_slow: GMRES preconditioned by the last LU "
-                               "factorisation, renewed when a linear solve took more than "
-                               "refactor_iterations, after a failed increment and when the "
-                               "constrained dofs change; every_iteration: a new LU factorisation "
-                               "for every Newton iteration (preonly)")
+                               "factorisation, renewed at the first iteration of every "
+                               "increment, after a linear solve that took more than "
+                               "refactor_iterations and when the constrained dofs change; "
+                               "every_iteration: a new LU factorisation for every Newton "
+                               "iteration (preonly)")
     krylov_rtol: float = param(1e-8, "-", "spinefem default: inexact Newton keeps its "
                                "iteration count while the linear residual is well below the "
                                "Newton contraction (1e-3 or less near convergence)",
@@ -124,8 +126,10 @@ class SolverParameters:
                                      "next one")
     krylov_max_iterations: int = param(20, "-", "spinefem default: 20 GMRES iterations cost "
                                        "about one factorisation", bounds=(1, 1000),
-                                       doc="when_slow: GMRES iterations (no restart) before the "
-                                       "Newton iteration is repeated with a new factorisation")
+                                       doc="when_slow: GMRES iterations (no restart); an "
+                                       "unconverged solve on an old factorisation gives the "
+                                       "Newton step and the next tangent is factorised, one on "
+                                       "a new factorisation fails the increment")
     initial_increment: float = param(0.1, "-", "spinefem default", bounds=(1e-12, 1.0),
                                      doc="first load-factor increment")
     max_increment: float = param(0.25, "-", "spinefem default", bounds=(1e-12, 1.0),
@@ -326,8 +330,6 @@ class NewtonSolver:
             self.snes.solve(None, z)
         reason = self.snes.getConvergedReason()
         its = self.snes.getIterationNumber()
-        if reason <= 0:
-            self._renew = True  # the last tangent may be of a diverged iterate
         names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items()
                  if isinstance(v, int)}
         # only the residual tests of _test count as convergence, after a test of this solve
@@ -351,12 +353,8 @@ class NewtonSolver:
             generalized_residuals=c.body_residuals(), control=control)
 
     def restore(self) -> None:
-        """Put w and the body state back to the last converged z.
-
-        The next tangent is factorised anew.
-        """
+        """Put w and the body state back to the last converged z."""
         self.coupling.residual(self.z, self._r)
-        self._renew = True
 
     # ------------------------------------------------------------------ load path
     def solve_path(self, apply_load: Callable[[float], None], *, end: float = 1.0,
