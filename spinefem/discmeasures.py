@@ -1000,7 +1000,7 @@ class DiscResponseStudy:
         from spinefem.outputs import atomic_write_json
         from spinefem.protocols import RECORD_MOMENTS_NM, primary_index, ramp_fractions
         from spinefem.segment import Segment
-        from spinefem.study import load_mark_state, remove_states, save_mark_state
+        from spinefem.study import continue_from_mark, remove_states, save_mark_state
 
         stage, direction = case
         start = time.perf_counter()
@@ -1024,17 +1024,9 @@ class DiscResponseStudy:
         saved: dict[str, Any] = {}
         resume = None
         if partial is not None and cases is not None:
-            info = partial["resume"]
-            if load_mark_state(seg, cases / info["state_dir"]) is not None:
-                states = list(partial["states"][: info["n_states"]])
-                saved, resume = dict(info), dict(info["progress"])
-                its0 -= int(info["newton_iterations"])
-                if comm.rank == 0:
-                    log.info("%s: continuing from the pure moment %g N*m (%d states kept)",
-                             name, resume["moment_Nm"], len(states))
-            elif comm.rank == 0:
-                log.info("%s: the saved state does not fit this run (another number of "
-                         "ranks?); the case starts again", name)
+            states, saved, resume = continue_from_mark(seg, partial, cases, name)
+            if resume is not None:
+                its0 -= int(saved["newton_iterations"])
 
         def record(state: Any) -> None:
             states.append({

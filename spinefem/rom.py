@@ -277,16 +277,10 @@ class RomStudy:
         resume = None
         partial = self._partial.get(direction) if out is not None else None
         if partial and self.control == "moment" and partial.get("resume"):
-            info = partial["resume"]
-            if seg.load_state(out / "cases" / info["state_dir"]):
-                states = list(partial["states"][: info["n_states"]])
-                saved, resume = dict(info), dict(info["progress"])
-                if comm.rank == 0:
-                    log.info("%s: continuing from the pure moment %g N*m (%d states kept)",
-                             direction, resume["moment_Nm"], len(states))
-            elif comm.rank == 0:
-                log.info("%s: the saved state does not fit this run (another number of "
-                         "ranks?); the direction starts again", direction)
+            from spinefem.study import continue_from_mark
+
+            states, saved, resume = continue_from_mark(seg, partial, out / "cases", direction,
+                                                       "direction")
 
         def progress(state) -> None:
             states.append(state.to_dict())

@@ -19,8 +19,8 @@ from mpi4py import MPI
 
 from spinefem.errors import InputError
 
-__all__ = ["load_mark_state", "remove_states", "remove_temporaries", "run_cases",
-           "save_mark_state"]
+__all__ = ["continue_from_mark", "load_mark_state", "remove_states", "remove_temporaries",
+           "run_cases", "save_mark_state"]
 
 def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
               ranks_per_case: int = 1, comm: MPI.Comm = MPI.COMM_WORLD) -> list[Any]:
@@ -112,6 +112,32 @@ def load_mark_state(seg: Any, directory: Any, extra: bool = False) -> dict[str, 
     if not seg.load_state(directory):
         return None
     return arrays
+
+
+def continue_from_mark(seg: Any, partial: dict[str, Any], cases: Any, name: str,
+                       what: str = "case") -> tuple[list[Any], dict[str, Any], dict | None]:
+    """Load the state of an interrupted moment ramp's last saved mark (collective).
+
+    ``partial``: the case record, with ``states`` and ``resume`` = {"state_dir", "n_states",
+    "progress", ...}; ``cases``: the directory of the state. Returns (the states recorded up to
+    that mark, the ``resume`` record, the progress for ``Segment.moment(resume=...)``), or
+    ``([], {}, None)``, the model unchanged, when the state does not fit this run.
+    """
+    import logging
+    from pathlib import Path
+
+    log = logging.getLogger(__name__)
+    info = partial["resume"]
+    if load_mark_state(seg, Path(cases) / info["state_dir"]) is not None:
+        states = list(partial["states"][: info["n_states"]])
+        if seg.comm.rank == 0:
+            log.info("%s: continuing from the pure moment %g N*m (%d states kept)", name,
+                     info["progress"]["moment_Nm"], len(states))
+        return states, dict(info), dict(info["progress"])
+    if seg.comm.rank == 0:
+        log.info("%s: the saved state does not fit this run (another number of ranks?); the "
+                 "%s starts again", name, what)
+    return [], {}, None
 
 
 def remove_states(cases: Any, stem: str, keep: str | None = None) -> None:
