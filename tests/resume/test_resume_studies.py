@@ -120,6 +120,25 @@ def _no_leftovers(out: Path) -> None:
     assert not left, left
 
 
+def _reference_and_killed(tmp_path: Path, ranks: int, args: list[str], study: str, where: str,
+                          record: str) -> tuple[Path, Path, dict]:
+    """An uninterrupted run in tmp_path/reference and one SIGKILLed at ``where`` in
+    tmp_path/killed; returns both directories and the killed run's record ``cases/record``."""
+    reference = tmp_path / "reference"
+    res = _spinefem(ranks, [*args, "--out", str(reference)])
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = tmp_path / "killed"
+    killed = _killed(ranks, study, where, [*args, "--out", str(out)])
+    assert killed.returncode != 0
+    return reference, out, json.loads((out / "cases" / record).read_text())
+
+
+def _resumed(ranks: int, args: list[str], out: Path) -> None:
+    """Run ``args`` again in ``out`` with --resume; it must succeed."""
+    resumed = _spinefem(ranks, [*args, "--out", str(out), "--resume"])
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+
+
 # ------------------------------------------------------------------------------------------------
 # compression
 
@@ -129,36 +148,23 @@ COMPRESSION = ["compression", "--config", str(COARSE), "--segment", "L4-L5", "--
 
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_killed_compression_resumes_to_the_same_numbers(tmp_path, ranks):
-    reference = tmp_path / "reference"
-    res = _spinefem(ranks, [*COMPRESSION, "--out", str(reference)])
-    assert res.returncode == 0, res.stderr[-2000:]
-
-    out = tmp_path / "killed"
-    killed = _killed(ranks, "compression", "2", [*COMPRESSION, "--out", str(out)])
-    assert killed.returncode != 0
-    case = json.loads((out / "cases" / "compression.json").read_text())
+    reference, out, case = _reference_and_killed(tmp_path, ranks, COMPRESSION, "compression",
+                                                 "2", "compression.json")
     assert case["complete"] is False and case["resume"]["mark"] == 2
     assert (out / "cases" / case["resume"]["state_dir"]).is_dir()
     assert not (out / "summary.json").exists()
 
-    resumed = _spinefem(ranks, [*COMPRESSION, "--out", str(out), "--resume"])
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    _resumed(ranks, COMPRESSION, out)
     _same_files(reference, out, ["increments.csv", "stress_path.csv", "summary.json",
                                  "cases/compression.json"], ranks)
     _no_leftovers(out)
 
 
 def test_killed_after_the_swelling_resumes_from_the_swollen_state(tmp_path):
-    reference = tmp_path / "reference"
-    res = _spinefem(1, [*COMPRESSION, "--out", str(reference)])
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = tmp_path / "killed"
-    killed = _killed(1, "compression", "0", [*COMPRESSION, "--out", str(out)])
-    assert killed.returncode != 0
-    case = json.loads((out / "cases" / "compression.json").read_text())
+    reference, out, case = _reference_and_killed(tmp_path, 1, COMPRESSION, "compression", "0",
+                                                 "compression.json")
     assert case["resume"]["mark"] == 0 and len(case["increments"]) == 1
-    resumed = _spinefem(1, [*COMPRESSION, "--out", str(out), "--resume"])
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    _resumed(1, COMPRESSION, out)
     _same_files(reference, out, ["increments.csv", "stress_path.csv", "summary.json"])
 
 
@@ -194,14 +200,8 @@ LIFTING = ["lifting", "--config", str(COARSE), "--mass-kg", "10", "--trunk-flexi
 
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_killed_lifting_resumes_to_the_same_numbers(tmp_path, ranks):
-    reference = tmp_path / "reference"
-    res = _spinefem(ranks, [*LIFTING, "--out", str(reference)])
-    assert res.returncode == 0, res.stderr[-2000:]
-
-    out = tmp_path / "killed"
-    killed = _killed(ranks, "lifting", "0:2", [*LIFTING, "--out", str(out)])
-    assert killed.returncode != 0
-    case = json.loads((out / "cases" / "posture_0.json").read_text())
+    reference, out, case = _reference_and_killed(tmp_path, ranks, LIFTING, "lifting", "0:2",
+                                                 "posture_0.json")
     assert case["complete"] is False and abs(case["resume"]["load_factor"] - 0.5) < 1e-12
     assert (out / "cases" / case["resume"]["state_dir"]).is_dir()
     assert (out / "cases" / "swelling.state").is_dir()
@@ -214,8 +214,7 @@ def test_killed_lifting_resumes_to_the_same_numbers(tmp_path, ranks):
     assert code == 2 and len(lines) == 1 and "task" in lines[0] and "--force" in lines[0], err
     assert (out / "cases" / case["resume"]["state_dir"]).is_dir()
 
-    resumed = _spinefem(ranks, [*LIFTING, "--out", str(out), "--resume"])
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    _resumed(ranks, LIFTING, out)
     _same_files(reference, out, ["summary.json", "postures.csv", "posture_0.csv",
                                  "cases/posture_0.json"], ranks)
     _no_leftovers(out)
@@ -236,24 +235,18 @@ DISC_RESPONSE = ["disc-response", "--config", str(COARSE), "--segment", "L4-L5",
 def test_killed_disc_response_resumes_to_the_same_numbers(tmp_path, ranks):
     """Serially the kill comes after flexion completed; on 2 ranks the two cases run at once,
     one per rank, and flexion may or may not have completed when lateral bending is killed."""
-    reference = tmp_path / "reference"
-    res = _spinefem(ranks, [*DISC_RESPONSE, "--out", str(reference)])
-    assert res.returncode == 0, res.stderr[-2000:]
-    out = tmp_path / "killed"
-    killed = _killed(ranks, "disc-response", "disc_lateral_bending_left:1",
-                     [*DISC_RESPONSE, "--out", str(out)])
-    assert killed.returncode != 0
+    reference, out, case = _reference_and_killed(tmp_path, ranks, DISC_RESPONSE,
+                                                 "disc-response", "disc_lateral_bending_left:1",
+                                                 "disc_lateral_bending_left.json")
     if ranks == 1:
         assert json.loads((out / "cases" / "disc_flexion.json").read_text())["complete"]
-    case = json.loads((out / "cases" / "disc_lateral_bending_left.json").read_text())
     assert case["complete"] is False and case["resume"]["progress"]["moment_Nm"] == 2.5
 
     code, err = _inprocess([*DISC_RESPONSE[:-1], "4", "--out", str(out), "--resume"])
     lines = [line for line in err.splitlines() if line.strip()]
     assert code == 2 and len(lines) == 1 and "moment_Nm = 5.0" in lines[0], err
 
-    resumed = _spinefem(ranks, [*DISC_RESPONSE, "--out", str(out), "--resume"])
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    _resumed(ranks, DISC_RESPONSE, out)
     _same_files(reference, out, ["disc_response.csv", "summary.json",
                                  "cases/disc_lateral_bending_left.json"], ranks)
     _no_leftovers(out)
