@@ -478,22 +478,18 @@ def _check_resume(path: Any, name: str, params: dict[str, Any]) -> dict[str, Any
 
     None when there is no record, or it is incomplete and saved no state to continue from. A
     complete record is kept; an incomplete one carries ``resume`` (where the state of its last
-    converged mark is). A record of other parameters is an InputError.
+    converged mark is). A record of other parameters (options or configuration) is an
+    InputError (:func:`spinefem.study.check_resume_params`).
     """
     import json
 
-    from spinefem.errors import InputError
+    from spinefem.study import check_resume_params
 
     case = path / "cases" / f"{name}.json"
     if not case.exists():
         return None
     data = json.loads(case.read_text())
-    if data.get("params") != params:
-        stored = data.get("params") or {}
-        differ = sorted(k for k in {*stored, *params} if stored.get(k) != params.get(k))
-        raise InputError(f"--resume: {case} was run with other options "
-                         f"({', '.join(f'{k} = {stored.get(k)!r}' for k in differ)}); "
-                         "use another --out, or --force to start again")
+    check_resume_params(case, data.get("params"), params)
     if not data.get("complete") and not data.get("resume"):
         return None
     return data
@@ -555,10 +551,13 @@ class CompressionStudy:
 
     @property
     def params(self) -> dict[str, Any]:
-        """The options that define the run (checked on --resume)."""
+        """The options and the configuration that define the run (checked on --resume)."""
+        from spinefem.study import config_sha256
+
         return {"force_N": self.force_N, "follower": self.follower, "segment": self.segment,
                 "stage": self.stage, "refine": self.refine, "swelling_dT": self.swelling_dT,
-                "increments": self.increments, "path_points": self.path_points}
+                "increments": self.increments, "path_points": self.path_points,
+                "config_sha256": config_sha256(self.config)}
 
     def marks(self) -> list[float]:
         """Ramp fractions to land on: every 1/increments, and 2000 N (the Adams load)."""
@@ -684,9 +683,10 @@ class CompressionStudy:
     def run(self, out: Any = None, force: bool = False, resume: bool = False) -> dict[str, Any]:
         """Run the study (collective on COMM_WORLD) and write the results to ``out``.
 
-        ``resume``: a completed run in ``out`` of the same options is reused; an interrupted one
-        continues from the state of its last converged mark (the same numbers as an
-        uninterrupted run). A completed run removes its saved states.
+        ``resume``: a completed run in ``out`` of the same options and configuration is reused;
+        an interrupted one continues from the state of its last converged mark (the same
+        numbers as an uninterrupted run). A completed run removes its saved states. Other
+        options or another configuration: an InputError, before any file changes.
         """
         import time
 
@@ -703,9 +703,9 @@ class CompressionStudy:
             if comm.rank == 0:
                 (path / "cases").mkdir(exist_ok=True)
                 if resume:
-                    remove_temporaries(path, path / "cases")
                     try:
                         done = _check_resume(path, "compression", self.params)
+                        remove_temporaries(path, path / "cases")
                     except Exception as exc:  # raised on every rank below
                         error = exc
                 else:  # a fresh run (--force): no state of an earlier one may remain
@@ -976,9 +976,11 @@ class DiscResponseStudy:
 
     @property
     def params(self) -> dict[str, Any]:
-        """The options that define a case (checked on --resume)."""
+        """The options and the configuration that define a case (checked on --resume)."""
+        from spinefem.study import config_sha256
+
         return {"segment": self.segment, "moment_Nm": self.moment_Nm, "refine": self.refine,
-                "swelling_dT": self.swelling_dT}
+                "swelling_dT": self.swelling_dT, "config_sha256": config_sha256(self.config)}
 
     @property
     def cases(self) -> list[tuple[str, str]]:
@@ -1063,9 +1065,10 @@ class DiscResponseStudy:
     def run(self, out: Any = None, force: bool = False, resume: bool = False) -> dict[str, Any]:
         """Run every case (collective on COMM_WORLD) and write the results to ``out``.
 
-        ``resume``: completed cases in ``out`` of the same options are kept, an interrupted one
-        continues from the state of its last pure-moment mark (the same numbers as an
-        uninterrupted run). A completed case removes its saved state.
+        ``resume``: completed cases in ``out`` of the same options and configuration are kept,
+        an interrupted one continues from the state of its last pure-moment mark (the same
+        numbers as an uninterrupted run). A completed case removes its saved state. Other
+        options or another configuration: an InputError, before any file changes.
         """
         import time
 
@@ -1082,8 +1085,6 @@ class DiscResponseStudy:
             error = None
             if comm.rank == 0:
                 (path / "cases").mkdir(exist_ok=True)
-                if resume:
-                    remove_temporaries(path, path / "cases")
                 try:
                     for case in self.cases:
                         if not resume:  # a fresh run (--force): no earlier state may remain
@@ -1092,6 +1093,8 @@ class DiscResponseStudy:
                         data = _check_resume(path, "_".join(case), self.params)
                         if data is not None:
                             (done if data.get("complete") else partial)[case] = data
+                    if resume:  # every case checked: nothing changed on disk before
+                        remove_temporaries(path, path / "cases")
                 except Exception as exc:  # raised on every rank below
                     error = exc
             error = comm.bcast(error, root=0)

@@ -769,16 +769,14 @@ def _run_params(task: Task, config: Any, fe: bool, options: LiftingOptions,
                 params: LoadModelParameters | None, marks: Sequence[float] | None
                 ) -> dict[str, Any]:
     """What defines a lifting run (checked on --resume), as JSON-ready values."""
-    import hashlib
     import json
 
-    from spinefem.config import config_to_dict
+    from spinefem.study import config_sha256
 
-    text = json.dumps(config_to_dict(config), sort_keys=True, default=str)
     record = {"task": task.to_dict(), "fe": bool(fe), "options": dataclasses.asdict(options),
               "load_model": dataclasses.asdict(params or LoadModelParameters()),
               "marks": None if marks is None else list(marks),
-              "config_sha256": hashlib.sha256(text.encode()).hexdigest()}
+              "config_sha256": config_sha256(config)}
     return json.loads(json.dumps(record, default=str))
 
 
@@ -787,36 +785,37 @@ def _stored_postures(cases: Any, run_params: dict[str, Any], resume: bool, comm:
     """The posture records of the run in ``cases`` to keep or continue, and its run record.
 
     Collective. Without ``resume`` the earlier records and states are removed and the run
-    record is written. With it, a run record of other options is an InputError (every rank).
+    record is written. With it, a run record of other options or another configuration is an
+    InputError (every rank), raised before any file changes.
     """
     import json
 
     from spinefem.outputs import atomic_write_json
-    from spinefem.study import remove_states, remove_temporaries
+    from spinefem.study import check_resume_params, remove_states, remove_temporaries
 
     error, stored, previous = None, {}, None
     if comm.rank == 0:
         cases.mkdir(exist_ok=True)
-        if resume:
-            remove_temporaries(cases.parent, cases)
         run_file = cases / "lifting.json"
         previous = json.loads(run_file.read_text()) if resume and run_file.exists() else None
-        if previous is not None and previous.get("params") != run_params:
-            old = previous.get("params") or {}
-            differ = sorted(k for k in {*old, *run_params} if old.get(k) != run_params.get(k))
-            error = InputError(f"--resume: {run_file} was run with other options (they differ "
-                               f"in: {', '.join(differ)}); use another --out, or --force to "
-                               "start again")
-        elif previous is not None:
-            for path in sorted(cases.glob("posture_*.json")):
-                data = json.loads(path.read_text())
-                stored[int(data["index"])] = data
+        try:
+            if previous is not None:
+                check_resume_params(run_file, previous.get("params"), run_params)
+        except InputError as exc:  # raised on every rank below
+            error = exc
         else:
-            for path in cases.glob("posture_*.json"):
-                path.unlink()
-            remove_states(cases, "posture_*")
-            remove_states(cases, "swelling")
-            atomic_write_json(run_file, {"params": run_params, "complete": False})
+            if resume:
+                remove_temporaries(cases.parent, cases)
+            if previous is not None:
+                for path in sorted(cases.glob("posture_*.json")):
+                    data = json.loads(path.read_text())
+                    stored[int(data["index"])] = data
+            else:
+                for path in cases.glob("posture_*.json"):
+                    path.unlink()
+                remove_states(cases, "posture_*")
+                remove_states(cases, "swelling")
+                atomic_write_json(run_file, {"params": run_params, "complete": False})
     error = comm.bcast(error, root=0)
     if error is not None:
         raise error

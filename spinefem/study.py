@@ -19,8 +19,9 @@ from mpi4py import MPI
 
 from spinefem.errors import InputError
 
-__all__ = ["continue_from_mark", "load_mark_state", "remove_states", "remove_temporaries",
-           "run_cases", "save_mark_state"]
+__all__ = ["check_resume_params", "config_sha256", "continue_from_mark", "load_mark_state",
+           "remove_states", "remove_temporaries", "run_cases", "save_mark_state"]
+
 
 def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
               ranks_per_case: int = 1, comm: MPI.Comm = MPI.COMM_WORLD) -> list[Any]:
@@ -59,6 +60,52 @@ def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
     for part in gathered:
         out.update(part)
     return [out[i] for i in range(len(cases))]
+
+
+# ------------------------------------------------------------------------------------------------
+# What defines a run, checked on --resume.
+
+
+def config_sha256(config: Any) -> str:
+    """The sha256 of ``config`` as canonical JSON, for a run record's ``config_sha256``.
+
+    It is taken of the resolved configuration (the --config file over the shipped calibration
+    and the defaults), so a changed value in either changes it; comments and key order do not.
+    """
+    import hashlib
+    import json
+
+    from spinefem.config import config_to_dict
+
+    text = json.dumps(config_to_dict(config), sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def check_resume_params(record: Any, stored: dict[str, Any] | None,
+                        params: dict[str, Any]) -> None:
+    """Refuse to resume the run of record ``record`` unless its ``stored`` params are ``params``.
+
+    ``params``: what defines the run (the options, and ``config_sha256`` from
+    :func:`config_sha256`). Raises an InputError of one line that names what differs (an
+    option with its stored value when that is short) and the fix. Touches no file and no
+    communicator: call it on rank 0 and broadcast the verdict before the run changes anything.
+    """
+    stored = stored or {}
+    if stored == params:
+        return
+    differ = sorted(k for k in {*stored, *params} if stored.get(k) != params.get(k))
+    parts = []
+    options = [k if len(repr(stored.get(k))) > 40 else f"{k} = {stored.get(k)!r}"
+               for k in differ if k != "config_sha256"]
+    if options:
+        parts.append(f"other options ({', '.join(options)})")
+    if "config_sha256" in differ:
+        parts.append("another configuration (the --config file or the shipped calibration "
+                     "differs)" if stored.get("config_sha256") else
+                     "a configuration it did not record")
+    fix = ("resume with the same configuration, use another --out, or --force to start again"
+           if "config_sha256" in differ else "use another --out, or --force to start again")
+    raise InputError(f"--resume: {record} was run with {' and '.join(parts)}; {fix}")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -14,11 +14,12 @@ DIR/cases/compression.json (the case record, rewritten after every increment).
 
 While it runs, the model state is saved (write then rename) after the swelling pre-step and at
 every ramp point of --increments, to DIR/cases/compression.state<k> (only the latest is kept;
-a completed run removes it). --resume reuses a completed run of the same options (and only
-rewrites the tables and figures), or continues an interrupted one from its last saved point,
-with the same numbers as an uninterrupted run (on the same number of ranks; with another
-number of ranks the saved state does not fit and the run starts again). --resume with other
-options than the stored run is an error (exit code 2).
+a completed run removes it). --resume reuses a completed run of the same options and
+configuration (and only rewrites the tables and figures), or continues an interrupted one from
+its last saved point, with the same numbers as an uninterrupted run (on the same number of
+ranks; with another number of ranks the saved state does not fit and the run starts again).
+--resume with other options or another configuration (the values --config resolves to) than
+the stored run is an error (exit code 2).
 """
 
 from __future__ import annotations
@@ -48,9 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--path-points", type=int, default=41,
                         help="points of each mid-sagittal stress path (default 41)")
     parser.add_argument("--resume", action="store_true",
-                        help="continue the run in --out (same options): a completed run is "
-                             "reused, an interrupted one continues from its last saved ramp "
-                             "point (states in DIR/cases, removed once complete)")
+                        help="continue the run in --out (same options and configuration): "
+                             "a completed run is reused, an interrupted one continues from "
+                             "its last saved ramp point (states in DIR/cases, removed once "
+                             "complete)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -17,7 +17,8 @@ While a case runs, the model state at each pure moment it records below the peak
 latest is kept, and a completed case removes it). --resume keeps the completed cases and
 continues an interrupted one from its last saved moment, with the same numbers as an
 uninterrupted run (on the same number of ranks; otherwise the case starts again).
---resume with other options than the stored run is an error (exit code 2).
+--resume with other options or another configuration (the values --config resolves to) than
+the stored run is an error (exit code 2).
 """
 
 from __future__ import annotations
@@ -45,9 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--swelling-dT", type=float, default=None,
                         help="swelling pre-step size in degC (default: the configuration's)")
     parser.add_argument("--resume", action="store_true",
-                        help="continue the run in --out (same options): completed cases are "
-                             "kept, an interrupted one continues from its last saved moment "
-                             "(states in DIR/cases, removed once complete)")
+                        help="continue the run in --out (same options and configuration): "
+                             "completed cases are kept, an interrupted one continues from its "
+                             "last saved moment (states in DIR/cases, removed once complete)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -18,7 +18,8 @@ those fractions the current posture reached (posture_<i>.state<k>), each written
 interrupted one (killed, or stopped by --max-minutes) continues from its last saved fraction
 with the same numbers as an uninterrupted run (on the same number of ranks; otherwise it starts
 again), and the swelling is not solved again. The states are removed once every posture is
-complete. --resume with other options than the stored run is an error (exit code 2).
+complete. --resume with other options or another configuration (the values --config resolves
+to) than the stored run is an error (exit code 2).
 """
 
 from __future__ import annotations
@@ -55,9 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "at its last converged load fraction (exit code 3); --resume "
                              "continues it")
     parser.add_argument("--resume", action="store_true",
-                        help="continue the run in --out (same options): completed postures "
-                             "are kept, an interrupted one continues from its last saved load "
-                             "fraction (states in DIR/cases, removed once complete)")
+                        help="continue the run in --out (same options and configuration): "
+                             "completed postures are kept, an interrupted one continues from "
+                             "its last saved load fraction (states in DIR/cases, removed once "
+                             "complete)")
 
 
 def build_task(args: argparse.Namespace):

@@ -1,6 +1,7 @@
 """--resume of compression, lifting and disc-response: a run SIGKILLed after a saved mark and
 resumed ends with the same result files as an uninterrupted run (serially and on 2 ranks);
---resume with other options is one line and exit 2.
+--resume with other options or another configuration is one line and exit 2, and leaves the
+run's files as they were.
 
 Each run is a ``spinefem`` subprocess on the coarse mesh (``kill_at_mark.py`` kills rank 0 right
 after the case record of a given mark is written); the reference is an uninterrupted run on the
@@ -250,3 +251,65 @@ def test_killed_disc_response_resumes_to_the_same_numbers(tmp_path, ranks):
     _same_files(reference, out, ["disc_response.csv", "summary.json",
                                  "cases/disc_lateral_bending_left.json"], ranks)
     _no_leftovers(out)
+
+
+# ------------------------------------------------------------------------------------------------
+# another configuration: the resolved --config is part of what defines a run
+
+
+def _changed_config(tmp_path: Path) -> Path:
+    """The coarse configuration with one material value changed (the same mesh)."""
+    path = tmp_path / "changed.toml"
+    path.write_text(COARSE.read_text() + "\n[materials.nucleus]\nC10 = 0.07\n")
+    return path
+
+
+def _file_bytes(out: Path) -> dict[str, bytes]:
+    return {p.relative_to(out).as_posix(): p.read_bytes()
+            for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("args", [COMPRESSION,
+                                  [*DISC_RESPONSE[:-3], "flexion", *DISC_RESPONSE[-2:]]],
+                         ids=["compression", "disc-response"])
+def test_resume_with_another_configuration_is_one_line_exit_2(tmp_path, args):
+    """A completed run, resumed with a changed TOML: refused in one line naming the problem and
+    the fix, and not a byte of the run's files changes."""
+    out = tmp_path / "out"
+    code, err = _inprocess([*args, "--out", str(out)])
+    assert code == 0, err
+    before = _file_bytes(out)
+    assert "summary.json" in before
+
+    changed = [*args[:2], str(_changed_config(tmp_path)), *args[3:]]
+    code, err = _inprocess([*changed, "--out", str(out), "--resume"])
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1, err
+    assert "another configuration" in lines[0] and "same configuration" in lines[0], err
+    assert "--force" in lines[0] and "Traceback" not in err
+    assert _file_bytes(out) == before
+
+
+def test_check_resume_params_names_what_differs_and_the_fix():
+    from spinefem.errors import InputError
+    from spinefem.study import check_resume_params
+
+    run = {"force_N": 300.0, "segment": "L4-L5", "config_sha256": "a" * 64}
+    check_resume_params("r.json", dict(run), run)  # the same run: no error
+    for stored, says, not_says in [
+            ({**run, "force_N": 400.0}, ["other options (force_N = 400.0)", "another --out"],
+             ["configuration"]),
+            ({**run, "config_sha256": "b" * 64}, ["another configuration", "same configuration"],
+             ["options", "a" * 64]),
+            ({**run, "force_N": 400.0, "config_sha256": "b" * 64},
+             ["force_N = 400.0", "and another configuration"], []),
+            ({"force_N": 300.0, "segment": "L4-L5"}, ["did not record"], ["options"])]:
+        with pytest.raises(InputError) as info:
+            check_resume_params("r.json", stored, run)
+        message = str(info.value)
+        assert "\n" not in message and message.startswith("--resume: r.json was run with ")
+        assert "--force" in message
+        for text in says:
+            assert text in message, message
+        for text in not_says:
+            assert text not in message, message
