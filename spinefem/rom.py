@@ -11,7 +11,6 @@ similarly for both sides of lateral bending and of axial rotation.
 from __future__ import annotations
 
 import logging
-import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -255,6 +254,7 @@ class RomStudy:
         from spinefem.outputs import atomic_write_json
         from spinefem.protocols import RECORD_MOMENTS_NM, primary_index, ramp_fractions
         from spinefem.segment import Segment
+        from spinefem.study import continue_from_mark, remove_states, save_mark_state
 
         start = time.perf_counter()
         if "segment" not in cache:
@@ -277,8 +277,6 @@ class RomStudy:
         resume = None
         partial = self._partial.get(direction) if out is not None else None
         if partial and self.control == "moment" and partial.get("resume"):
-            from spinefem.study import continue_from_mark
-
             states, saved, resume = continue_from_mark(seg, partial, out / "cases", direction,
                                                        "direction")
 
@@ -287,17 +285,16 @@ class RomStudy:
             mark = (self.control == "moment" and out is not None and seg.progress
                     and seg.progress.get("mark_index") != (saved.get("progress") or {})
                     .get("mark_index"))
-            old = saved.get("state_dir")
             if mark:
                 name = f"{direction}.state{seg.progress['mark_index']}"
-                seg.save_state(out / "cases" / name)
+                save_mark_state(seg, out / "cases" / name)
                 saved.update(state_dir=name, n_states=len(states), progress=dict(seg.progress))
             if out is not None and comm.rank == 0:
                 atomic_write_json(out / "cases" / f"{direction}.json",
                                   {"direction": direction, "complete": False,
                                    "states": states, "resume": dict(saved) or None})
-                if mark and old and old != saved["state_dir"]:
-                    shutil.rmtree(out / "cases" / old, ignore_errors=True)
+                if mark:  # the record points to the new state: the earlier ones can go
+                    remove_states(out / "cases", direction, keep=saved["state_dir"])
             if mark:
                 self._after_mark(direction, seg.progress["mark_index"])
             if self.control == "rotation" and sign * state.applied_moment_Nm[index] >= \
@@ -323,8 +320,7 @@ class RomStudy:
             result["mirror_symmetric"], result["mirror_reason"] = cache["mirror"]
         if out is not None and comm.rank == 0:
             atomic_write_json(out / "cases" / f"{direction}.json", result)
-            if saved.get("state_dir"):
-                shutil.rmtree(out / "cases" / saved["state_dir"], ignore_errors=True)
+            remove_states(out / "cases", direction)
         return result
 
     def _after_mark(self, direction: str, mark_index: int) -> None:
