@@ -15,7 +15,7 @@
 
 Phases of a case (seconds, per rank, then the mean over ranks; each rank's phases add up to its
 wall time): ``mesh`` (Segment timer), ``compile`` (dolfinx timer "spinefem: compile forms"),
-``assembly`` (residual, tangent, PtAP and reduced tangent timers), ``factorisation`` (PETSc
+``assembly`` (residual, tangent, PtAP, reduced tangent and matrix-free Jacobian action timers), ``factorisation`` (PETSc
 MatLUFactorSym + MatLUFactorNum events), ``solve`` (MatSolve), ``rest`` = wall - the others
 (fibres, Python, SNES, records). Overhead factor = wall / (assembly + factorisation + solve);
 ``overhead_factor_without_setup`` leaves mesh generation and compilation out of the wall time.
@@ -68,7 +68,7 @@ CASE_KEYS = ("case", "ranks", "dofs", "increments", "failed_increments", "newton
 PHASES = ("mesh", "compile", "assembly", "factorisation", "solve", "rest")
 
 _ASSEMBLY = ("spinefem: assemble residual", "spinefem: assemble tangent", "spinefem: PtAP",
-             "spinefem: reduced tangent")
+             "spinefem: reduced tangent", "spinefem: Jacobian action")
 _NEWTON = "spinefem: Newton solve"
 _COMPILE = "spinefem: compile forms"
 

@@ -30,7 +30,9 @@ reference point is T^{-T} r_theta.
 MPI: z is a PETSc vector; each rank owns its owned free dofs of W, in W's order; all body dofs live
 on the last rank. P is an MPIAIJ matrix whose rows follow W's ownership (slave rows stay on the rank
 that owns the dof, their body columns sit on the last rank). K_r = P^T K P is formed by PETSc
-``MatPtAP``, whose symbolic product is computed once and reused. Body contributions are 12 numbers
+``MatPtAP``, whose symbolic product is computed once and reused. Without assembling it,
+:meth:`RigidCoupling.apply_jacobian` applies K_r as P^T (K (P v)) plus the body block, with K (P v)
+the vector assembly of the tangent form's action on P v. Body contributions are 12 numbers
 per body per rank, summed by one allreduce.
 """
 
@@ -53,6 +55,25 @@ from spinefem.bodies import PointElement, RigidBody
 from spinefem.errors import InputError
 
 logger = logging.getLogger(__name__)
+
+
+#: PETSc's PtAP algorithm on one rank (-matptap_via; a user's option wins): "rap" forms P^T
+#: explicitly, 4-5 times faster than the default on a disc's K (0.017 against 0.072-0.089 s);
+#: on 2 ranks the default was the fastest of those measured (scalable, allatonce, backend)
+SEQUENTIAL_PTAP = "rap"
+
+
+def _ptap(K: PETSc.Mat, P: PETSc.Mat) -> PETSc.Mat:
+    """The first (symbolic and numeric) P^T K P; later calls reuse it with ``result=``."""
+    opts = PETSc.Options()
+    choose = K.getComm().getSize() == 1 and not opts.hasName("matptap_via")
+    if choose:
+        opts["matptap_via"] = SEQUENTIAL_PTAP
+    try:
+        return K.ptap(P)
+    finally:
+        if choose:
+            opts.delValue("matptap_via")
 
 
 class _Slaves:
@@ -115,6 +136,11 @@ class RigidCoupling:
         with Timer("spinefem: compile forms"):
             self.F = _compile(F)
             self.J = _compile(J)
+        # the action of the tangent on a W function, compiled when first needed
+        # (apply_jacobian); only possible when J is given as a UFL form
+        self._J_ufl = J if isinstance(J, ufl.Form) else None
+        self._compile = _compile
+        self._action: fem.Form | None = None
 
         imap = self.W.dofmap.index_map
         bs = self.W.dofmap.index_map_bs
@@ -194,6 +220,13 @@ class RigidCoupling:
         self._Kr_ptap: PETSc.Mat | None = None
         self._Kr: PETSc.Mat | None = None
         self._z_eval = None  # copy of the z at which w and the residual were last evaluated
+        self._evaluations = 0  # residual evaluations so far (apply_jacobian checks its state)
+        #: tangent matrices assembled (:meth:`jacobian`) and matrix-free products applied
+        self.tangent_assemblies = 0
+        self.jacobian_actions = 0
+        self._z_lin: PETSc.Vec | None = None  # the z of the last linearize
+        self._lin_evaluation = -1
+        self._Kb = np.zeros((self.n_body_dofs, self.n_body_dofs))
         self._A = np.zeros((nb, 3, 3))
         self._rb = np.zeros((nb, 6))
         self._parts = [(np.zeros(6),) * 3 for _ in range(nb)]
@@ -385,13 +418,15 @@ class RigidCoupling:
         if self._z_eval is None:
             self._z_eval = z.duplicate()
         z.copy(self._z_eval)
+        self._evaluations += 1
 
     # ----------------------------------------------------------------------------- tangent
-    def jacobian(self, z: PETSc.Vec, Kr: PETSc.Mat | None = None) -> PETSc.Mat:
-        """Assemble the reduced tangent K_r(z) into the returned matrix; collective.
+    def linearize(self, z: PETSc.Vec) -> None:
+        """Make w, the prolongation P and the body block those of z (the tangent's state).
 
-        The residual is re-evaluated first unless it was last evaluated at this z (the
-        geometric stiffness needs the slave residuals R_s).
+        The residual is re-evaluated unless it was last evaluated at this z (the geometric
+        stiffness needs the slave residuals R_s). :meth:`apply_jacobian` then applies K_r(z);
+        collective.
         """
         same = False
         if self._z_eval is not None:
@@ -403,14 +438,39 @@ class RigidCoupling:
             tmp = self.create_vector()
             self.residual(z, tmp)
             tmp.destroy()
+        self._update_prolongation()
+        if self.comm.rank == self.owner:
+            self._Kb = self._body_block()
+        if self._z_lin is None:
+            self._z_lin = z.duplicate()
+        z.copy(self._z_lin)
+        self._lin_evaluation = self._evaluations
+
+    def _body_block(self) -> np.ndarray:
+        """The body-dof part of K_r beyond P^T K P: geometric stiffness, loads, point elements."""
+        Kb = np.zeros((self.n_body_dofs, self.n_body_dofs))
+        for ib in range(len(self.bodies)):
+            sl = slice(6 * ib, 6 * ib + 6)
+            Kb[sl, sl] += kin.hessian_from_moment_matrix(self._q[ib, 3:], self._A[ib])
+            Kb[sl, sl] -= self._f_ext_K[ib]
+        for (a, b), v in self._K_el.items():
+            Kb[6 * a: 6 * a + 6, 6 * b: 6 * b + 6] += v
+        return Kb
+
+    def jacobian(self, z: PETSc.Vec, Kr: PETSc.Mat | None = None) -> PETSc.Mat:
+        """Assemble the reduced tangent K_r(z) into the returned matrix; collective.
+
+        Linearizes at z first (:meth:`linearize`).
+        """
+        self.linearize(z)
+        self.tangent_assemblies += 1
         with Timer("spinefem: assemble tangent"):
             self._K.zeroEntries()
             fem_petsc.assemble_matrix(self._K, self.J)
             self._K.assemble()
-            self._update_prolongation()
         with Timer("spinefem: PtAP"):
             if self._Kr_ptap is None:
-                self._Kr_ptap = self._K.ptap(self.P)
+                self._Kr_ptap = _ptap(self._K, self.P)
             else:
                 self._K.ptap(self.P, result=self._Kr_ptap)
         if self._Kr is None:
@@ -420,16 +480,9 @@ class RigidCoupling:
             K.zeroEntries()
             K.axpy(1.0, self._Kr_ptap, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
             if self.comm.rank == self.owner:
-                Kb = np.zeros((self.n_body_dofs, self.n_body_dofs))
-                for ib in range(len(self.bodies)):
-                    sl = slice(6 * ib, 6 * ib + 6)
-                    Kb[sl, sl] += kin.hessian_from_moment_matrix(self._q[ib, 3:], self._A[ib])
-                    Kb[sl, sl] -= self._f_ext_K[ib]
-                for (a, b), v in self._K_el.items():
-                    Kb[6 * a: 6 * a + 6, 6 * b: 6 * b + 6] += v
                 idx = np.arange(self.body_z0, self.body_z0 + self.n_body_dofs,
                                 dtype=PETSc.IntType)
-                K.setValues(idx, idx, Kb, addv=PETSc.InsertMode.ADD_VALUES)
+                K.setValues(idx, idx, self._Kb, addv=PETSc.InsertMode.ADD_VALUES)
             K.assemble()
             if not self._alpha_set:
                 self._set_constraint_scale_from(K)
@@ -445,6 +498,46 @@ class RigidCoupling:
             K.copy(Kr, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
             return Kr
         return K
+
+    def apply_jacobian(self, v: PETSc.Vec, y: PETSc.Vec) -> None:
+        """y = K_r v at the state of the last :meth:`linearize`, without assembling K_r.
+
+        y = P^T (K (P v)) + body block, with the constrained rows alpha_k v_k, exactly the
+        product with the matrix of :meth:`jacobian`; K (P v) is assembled as the action of the
+        tangent form on the W function P v (a vector assembly, several times cheaper than the
+        matrix). Needs the tangent as a UFL form; collective.
+        """
+        if self._J_ufl is None:
+            raise InputError("apply_jacobian needs the tangent J as a UFL form")
+        if self._z_lin is None:
+            raise InputError("apply_jacobian before linearize")
+        if self._evaluations != self._lin_evaluation:
+            # w was moved (a residual elsewhere) since the linearization: put it back
+            self.linearize(self._z_lin.copy())
+        if self._action is None:
+            self._xfun = fem.Function(self.W, name="jacobian_action_argument")
+            with Timer("spinefem: compile forms"):
+                self._action = self._compile(ufl.action(self._J_ufl, self._xfun))
+            self._xw = self.P.createVecLeft()
+            self._b = fem_petsc.create_vector(self.W)
+        self.jacobian_actions += 1
+        with Timer("spinefem: Jacobian action"):
+            self.P.mult(v, self._xw)
+            x = self._xfun.x.array
+            x[: self.n_owned] = self._xw.getArray(readonly=True)
+            self._xfun.x.scatter_forward()
+            with self._b.localForm() as loc:
+                loc.set(0.0)
+            fem_petsc.assemble_vector(self._b, self._action)
+            self._b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            self.P.multTranspose(self._b, y)
+            if self.comm.rank == self.owner:
+                out = y.getArray()
+                vb = v.getArray(readonly=True)[self.n_free:]
+                out[self.n_free:] += self._Kb @ vb
+                k = self._constrained_rows - self.body_z0
+                out[self.n_free + k] = self._alpha.ravel()[k] * vb[k]
+                y.setArray(out)
 
     def _set_constraint_scale_from(self, K: PETSc.Mat) -> None:
         """alpha_k = |K_r[k, k]| of the first tangent (floored), the scale of constraint rows.

@@ -8,7 +8,9 @@ symbolic factorisation is reused because the pattern of K_r never changes. With
 current K_r, preconditioned by the LU factors of an earlier one (to ``krylov_rtol``), and a new
 factorisation is made at the first iteration of every increment (so after every failed or
 cut-back one too), after a linear solve that took more than ``refactor_iterations`` and when the
-constrained dofs change. A GMRES
+constrained dofs change. GMRES applies the assembled K_r (``krylov_operator = "assembled"``) or,
+with ``"matrix_free"``, the action of the tangent form through the coupling
+(:meth:`RigidCoupling.apply_jacobian`), so that K_r is only assembled when it is factorised. A GMRES
 solve that stops unconverged on an old factorisation still gives the Newton step (its iterate),
 and the next tangent is factorised; one that fails on a new factorisation fails the increment.
 Convergence is decided by the residual alone, so the converged states are those of a new
@@ -33,7 +35,8 @@ Predictor: ``secant`` extrapolates the previous converged increment,
 z_pred = z_n + (dlambda_{n+1} / dlambda_n) (z_n - z_{n-1}), which spreads the rigid-body increment
 through the disc; ``tangent`` starts from z_n, so Newton's first iteration is the linear (tangent)
 predictor: the prescribed-dof residual alpha_k (z_k - value_k) drives the whole model at the old
-tangent. The first increment of a path always uses the tangent predictor.
+tangent. The first increment of a path uses the tangent predictor, unless the caller knows a
+secant (``solve_path(first_predictor=...)``).
 
 Moment control through the neutral zone (:meth:`NewtonSolver.solve_moment`): the reference state
 of a disc is very soft, and a moment applied from rest overshoots (the full Newton step predicts
@@ -74,7 +77,8 @@ logger = logging.getLogger(__name__)
 _LINE_SEARCHES = ("bt", "basic", "l2", "cp", "secant")
 _PREDICTORS = ("secant", "tangent")
 _TIMERS = ("spinefem: compile forms", "spinefem: assemble residual", "spinefem: assemble tangent",
-           "spinefem: PtAP", "spinefem: reduced tangent", "spinefem: Newton solve")
+           "spinefem: PtAP", "spinefem: reduced tangent", "spinefem: Jacobian action",
+           "spinefem: Newton solve")
 
 
 @dataclass(frozen=True)
@@ -112,6 +116,15 @@ class SolverParameters:
                                "refactor_iterations and when the constrained dofs change; "
                                "every_iteration: a new LU factorisation for every Newton "
                                "iteration (preonly)")
+    krylov_operator: str = param("assembled", "-", "spinefem default: the form's action costs "
+                                 "an eighth of the tangent's assembly on the disc, but the "
+                                 "GMRES iterations on an old factorisation (6 per Newton "
+                                 "iteration on B1) cost as much as the assemblies saved",
+                                 choices=("matrix_free", "assembled"),
+                                 doc="when_slow: the operator of GMRES; matrix_free applies "
+                                 "the current tangent as the action of its form (the tangent "
+                                 "is only assembled when it is factorised); assembled "
+                                 "assembles it at every Newton iteration")
     krylov_rtol: float = param(1e-8, "-", "spinefem default: inexact Newton keeps its "
                                "iteration count while the linear residual is well below the "
                                "Newton contraction (1e-3 or less near convergence)",
@@ -198,6 +211,21 @@ class IncrementRecord:
         return np.degrees(self.rotations[body])
 
 
+class _ReducedOperator:
+    """petsc4py Python matrix context: y = K_r(z) x by :meth:`RigidCoupling.apply_jacobian`,
+    or by ``matrix`` (the assembled K_r(z)) when the solver has set one."""
+
+    def __init__(self, coupling: RigidCoupling) -> None:
+        self.coupling = coupling
+        self.matrix: PETSc.Mat | None = None
+
+    def mult(self, mat, x, y) -> None:
+        if self.matrix is not None:
+            self.matrix.mult(x, y)
+        else:
+            self.coupling.apply_jacobian(x, y)
+
+
 class NewtonSolver:
     """PETSc SNES Newton solver with adaptive load stepping on a rigid coupling.
 
@@ -235,11 +263,19 @@ class NewtonSolver:
         pc.setType("lu")
         pc.setFactorSolverType(p.linear_solver)
         self._lagged = p.factorisation == "when_slow"
+        self._matrix_free = False
         if self._lagged:
             # the factorisation is of a separate matrix, copied from the tangent only when it is
             # renewed: PCSetUp does nothing while that matrix is unchanged
             self._Kp = Kr.duplicate(copy=True)
-            snes.setJacobian(self._jacobian, Kr, self._Kp)
+            self._matrix_free = p.krylov_operator == "matrix_free"
+            if self._matrix_free:
+                n = (coupling.n_local_z, coupling.n_z)
+                self._operator = _ReducedOperator(coupling)
+                A = PETSc.Mat().createPython((n, n), self._operator, comm=self.comm)
+                A.setUp()
+                self._A = A
+            snes.setJacobian(self._jacobian, A if self._matrix_free else Kr, self._Kp)
             ksp.setType("gmres")
             ksp.setGMRESRestart(p.krylov_max_iterations)
             ksp.setTolerances(rtol=p.krylov_rtol, atol=0.0, max_it=p.krylov_max_iterations)
@@ -269,14 +305,23 @@ class NewtonSolver:
         self.coupling.residual(z, r)
 
     def _jacobian(self, snes, z, J, P) -> None:
-        Kr = self.coupling.jacobian(z)
         if not self._lagged:
+            self.coupling.jacobian(z)
             self.factorisations += 1
             return
         # the same decision on every rank: the rows and the KSP count are replicated
         rows = self.coupling.constrained_rows
-        slow = self.snes.getKSP().getIterationNumber() > self.parameters.refactor_iterations
-        if self._renew or slow or rows != self._factor_rows:
+        p = self.parameters
+        slow = self.snes.getKSP().getIterationNumber() > p.refactor_iterations
+        renew = self._renew or slow or rows != self._factor_rows
+        if self._matrix_free and not renew:
+            self.coupling.linearize(z)  # GMRES applies K_r(z) through the form's action
+            self._operator.matrix = None
+        else:
+            Kr = self.coupling.jacobian(z)
+            if self._matrix_free:
+                self._operator.matrix = Kr  # the assembled tangent is there: use it
+        if renew:
             Kr.copy(self._Kp, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
             self._renew = False
             self._factor_rows = rows
@@ -362,7 +407,10 @@ class NewtonSolver:
                    callback: Callable[[IncrementRecord], None] | None = None,
                    stop: Callable[[IncrementRecord], bool] | None = None,
                    control: str = "", initial_increment: float | None = None,
-                   max_increment: float | None = None) -> list[IncrementRecord]:
+                   max_increment: float | None = None,
+                   first_predictor: tuple[PETSc.Vec, float] | None = None,
+                   limit_increment: Callable[[float, float], float] | None = None
+                   ) -> list[IncrementRecord]:
         """Follow the load path lambda: start -> end with adaptive increments.
 
         ``apply_load(lam)`` must set every load-step input for load factor lam (body values, load
@@ -372,7 +420,11 @@ class NewtonSolver:
         :attr:`records`, passed to ``callback`` and logged on rank 0; the path ends early when
         ``stop(record)`` is true. Raises ConvergenceError below ``min_increment`` (state restored
         to the last converged increment). ``control`` labels the records; the increments default
-        to the solver parameters.
+        to the solver parameters. ``first_predictor = (dz, dlam)``: a secant the caller knows
+        (the change dz of z over a load-factor step dlam of this path), used by the ``secant``
+        predictor of the first increment (z + (step / dlam) dz) instead of the tangent one.
+        ``limit_increment(lam, dlam)`` may shorten the next increment dlam from lam (to land
+        near a target the caller can extrapolate); it is not shortened below dlam / 4.
         """
         p = self.parameters
         c = self.coupling
@@ -382,12 +434,16 @@ class NewtonSolver:
         dmax = p.max_increment if max_increment is None else max_increment
         dz_prev: PETSc.Vec | None = None
         dlam_prev = 0.0
+        if first_predictor is not None:
+            dz_prev, dlam_prev = first_predictor[0].copy(), float(first_predictor[1])
         z_try = self.z.duplicate()
         out = []
         line_searches = [p.line_search]
         if p.fallback_line_search not in ("none", p.line_search):
             line_searches.append(p.fallback_line_search)
         while self.load_factor < end - 1e-14:
+            if limit_increment is not None:
+                dlam = max(min(dlam, limit_increment(self.load_factor, dlam)), 0.25 * dlam)
             lam_try = min(self.load_factor + dlam, end)
             step = lam_try - self.load_factor
             apply_load(lam_try)

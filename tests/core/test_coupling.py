@@ -21,7 +21,9 @@ def _local_random(vec, rng, scale=1.0):
     vec.setArray(full[lo:hi])
 
 
-def test_reduced_tangent_matches_central_difference(comm):
+def _loaded_case(comm):
+    """Three bodies with loads, a prescribed dof, a follower force and a Dirichlet condition,
+    at a non-equilibrium state z; returns (coupling, z, bc, rng)."""
     w, F, J, _, b = three_bodies(comm, n=(3, 3, 2))
     b["S1"].fix()
     b["L5"].free()
@@ -45,6 +47,12 @@ def test_reduced_tangent_matches_central_difference(comm):
     dz = c.create_vector()
     _local_random(dz, rng, 0.01)
     z.axpy(1.0, dz)  # a non-equilibrium, non-trivial state of the free dofs
+    return c, z, bc, rng
+
+
+def test_reduced_tangent_matches_central_difference(comm):
+    c, z, bc, rng = _loaded_case(comm)
+    w = c.w
     r = c.create_vector()
     c.residual(z, r)
     dofs, first_ghost = bc.dof_indices()
@@ -77,6 +85,24 @@ def test_reduced_tangent_matches_central_difference(comm):
     ref[lo:hi] = Kv.getArray()
     loc, ref = comm.allreduce(loc), comm.allreduce(ref)
     assert np.linalg.norm(loc[body]) < 1e-7 * np.linalg.norm(ref[body])
+
+
+def test_matrix_free_action_equals_the_assembled_tangent(comm):
+    """apply_jacobian (the form's action through P, the body block, the constraint rows) is the
+    product with the assembled K_r, also after residuals elsewhere have moved w."""
+    c, z, _, rng = _loaded_case(comm)
+    K = c.jacobian(z)
+    assert c.constrained_rows  # S1 fixed, L4 rz prescribed: rows alpha_k v_k
+    for _ in range(2):
+        v = c.create_vector()
+        _local_random(v, rng)
+        Kv, Av = c.create_vector(), c.create_vector()
+        K.mult(v, Kv)
+        c.apply_jacobian(v, Av)
+        assert (Av - Kv).norm() <= 1e-12 * Kv.norm()
+        elsewhere = z.copy()
+        elsewhere.axpy(0.1, v)
+        c.residual(elsewhere, c.create_vector())  # w now at another state
 
 
 def _rigid_path(bodies, axis, angle, t, origin):
@@ -172,3 +198,17 @@ def test_moment_control_equilibrium_and_quadratic_convergence(moment_case):
     assert max(rec.iterations for rec in recs) <= 6
     # a real rotation happened (about 4.7 deg of flexion on L4)
     assert np.degrees(last.rotations["L4"][1]) > 3.0
+
+
+def test_sequential_ptap_algorithm_gives_petsc_default_product(comm):
+    """The PtAP algorithm chosen on one rank (coupling.SEQUENTIAL_PTAP) computes the same
+    P^T K P as PETSc's default, and leaves no option behind."""
+    from petsc4py import PETSc
+
+    c, z, _, _ = _loaded_case(comm)
+    c.jacobian(z)
+    assert not PETSc.Options().hasName("matptap_via")
+    ref = c._K.ptap(c.P)  # PETSc's default algorithm
+    diff = ref.copy()
+    diff.axpy(-1.0, c._Kr_ptap, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+    assert diff.norm() <= 1e-13 * ref.norm()

@@ -163,15 +163,18 @@ def test_fallback_line_search_retries_a_failed_increment_once(comm):
     assert solver.snes.getLineSearch().getType() == "basic"
 
 
+@pytest.mark.parametrize("operator", ["matrix_free", "assembled"])
 @pytest.mark.parametrize("krylov_max", [20, 1])
-def test_reused_factorisation_reaches_the_same_state_with_fewer_factorisations(comm, krylov_max):
+def test_reused_factorisation_reaches_the_same_state_with_fewer_factorisations(comm, krylov_max,
+                                                                                operator):
     """``factorisation = "when_slow"`` (GMRES on the last LU) against a new LU per iteration.
 
     With ``krylov_max_iterations = 1`` the solves on an old factorisation stop unconverged, so
     the Newton steps are the one-iteration GMRES iterates: the path must still converge to the
-    same state (only the residual decides convergence).
+    same state (only the residual decides convergence). GMRES applies the tangent matrix-free
+    (the form's action) or assembled.
     """
-    finals, counts = [], []
+    finals, counts, tangents = [], [], []
     for strategy in ("every_iteration", "when_slow"):
         w, F, J, _, b = three_bodies(comm, n=(3, 3, 2))
         b["S1"].fix()
@@ -179,10 +182,12 @@ def test_reused_factorisation_reaches_the_same_state_with_fewer_factorisations(c
         b["L4"].free()
         c = RigidCoupling(w, F, J, list(b.values()))
         params = SolverParameters(factorisation=strategy, krylov_max_iterations=krylov_max,
+                                  krylov_operator=operator,
                                   refactor_iterations=max(krylov_max - 1, 1),
                                   rtol=1e-12, atol=1e-12, initial_increment=0.25,
                                   max_increment=0.25)
         solver = NewtonSolver(c, params)
+        assembled = c.tangent_assemblies
         recs = solver.solve_path(lambda lam, top=b["L4"]: top.prescribe("ry", 0.3 * lam))
         assert solver.load_factor == 1.0
         last = recs[-1]
@@ -190,10 +195,13 @@ def test_reused_factorisation_reaches_the_same_state_with_fewer_factorisations(c
         finals.append(np.r_[last.rotations["L5"], last.translations["L5"],
                             last.reaction_moments["L4"]])
         counts.append((solver.factorisations, solver.total_iterations, solver.krylov_failures))
+        tangents.append(c.tangent_assemblies - assembled)
     assert np.allclose(finals[0], finals[1], rtol=1e-8, atol=1e-10)
     (f_every, its_every, _), (f_lag, _, failures) = counts
     assert f_every == its_every  # one per Newton iteration
     assert f_lag < f_every
+    if operator == "matrix_free":  # the tangent was assembled only to be factorised
+        assert tangents[1] == f_lag < tangents[0]
     if krylov_max == 1:
         assert failures > 0  # the unconverged-GMRES path was taken
 
@@ -201,3 +209,60 @@ def test_reused_factorisation_reaches_the_same_state_with_fewer_factorisations(c
 def test_factorisation_strategy_is_validated():
     with pytest.raises(InputError, match=r"solver\.factorisation"):
         SolverParameters(factorisation="sometimes")
+
+
+def _rotated_pair(comm):
+    w, F, J, _, b = three_bodies(comm, n=(3, 3, 2))
+    b["S1"].fix()
+    b["L5"].free()
+    b["L4"].free()
+    return RigidCoupling(w, F, J, list(b.values())), b
+
+
+def test_first_predictor_is_the_first_increments_secant(comm):
+    """A caller's secant (the exact change of z over the path) starts Newton at the solution:
+    fewer iterations to the same state than from the tangent predictor."""
+    finals, its = [], []
+    for known in (False, True):
+        c, b = _rotated_pair(comm)
+        solver = NewtonSolver(c, SolverParameters(initial_increment=1.0, max_increment=1.0))
+        z0 = solver.z.copy()
+        dz = None
+        if known:  # the change of z over the path, from a first solve
+            solver.solve_path(lambda lam, top=b["L4"]: top.prescribe("ry", 0.05 * lam))
+            dz = solver.z.copy()
+            dz.axpy(-1.0, z0)
+            b["L4"].prescribe("ry", 0.0)
+            z0.copy(solver.z)
+            solver.restore()
+            solver.load_factor = 0.0
+        before = solver.total_iterations
+        recs = solver.solve_path(lambda lam, top=b["L4"]: top.prescribe("ry", 0.05 * lam),
+                                 start=0.0, first_predictor=None if dz is None else (dz, 1.0))
+        its.append(solver.total_iterations - before)
+        finals.append(np.r_[recs[-1].rotations["L5"], recs[-1].translations["L5"]])
+    assert np.allclose(finals[0], finals[1], rtol=1e-8, atol=1e-12)
+    assert its[1] < its[0]
+
+
+def test_limit_increment_shortens_increments_but_not_below_a_quarter(comm):
+    c, b = _rotated_pair(comm)
+    solver = NewtonSolver(c, SolverParameters(initial_increment=0.4, max_increment=0.4))
+    asked = []
+
+    def limit(lam, dlam):
+        out = 0.2 if lam == 0 else 0.01  # 0.2 is taken, 0.01 is below a quarter of dlam
+        asked.append((lam, dlam, out))
+        return out
+
+    recs = solver.solve_path(lambda lam, top=b["L4"]: top.prescribe("ry", 0.1 * lam),
+                             limit_increment=limit)
+    assert recs[-1].load_factor == 1.0 and len(asked) == len(recs)  # no failed increment
+    lam = 0.0
+    for (at, dlam, out), rec in zip(asked, recs, strict=True):
+        assert at == lam
+        expected = min(max(min(dlam, out), 0.25 * dlam), 1.0 - lam)
+        assert rec.load_factor - lam == pytest.approx(expected, rel=1e-12)
+        lam = rec.load_factor
+    assert recs[0].load_factor == pytest.approx(0.2)
+    assert recs[1].load_factor - recs[0].load_factor < 0.2  # shortened from 0.3 to 0.075
