@@ -15,8 +15,9 @@
 
 Phases of a case (seconds, per rank, then the mean over ranks; each rank's phases add up to its
 wall time): ``mesh`` (Segment timer), ``compile`` (dolfinx timer "spinefem: compile forms"),
-``assembly`` (residual, tangent, PtAP, reduced tangent and matrix-free Jacobian action timers), ``factorisation`` (PETSc
-MatLUFactorSym + MatLUFactorNum events), ``solve`` (MatSolve), ``rest`` = wall - the others
+``assembly`` (residual, tangent, PtAP, reduced tangent and matrix-free Jacobian action
+timers), ``factorisation`` (PETSc MatLUFactorSym + MatLUFactorNum events), ``solve``
+(MatSolve), ``rest`` = wall - the others
 (fibres, Python, SNES, records). Overhead factor = wall / (assembly + factorisation + solve);
 ``overhead_factor_without_setup`` leaves mesh generation and compilation out of the wall time.
 Peak memory: ``ru_maxrss`` of the process, max over ranks (for B1 and B2, run in one process,

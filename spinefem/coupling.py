@@ -500,7 +500,7 @@ class RigidCoupling:
         return K
 
     def apply_jacobian(self, v: PETSc.Vec, y: PETSc.Vec) -> None:
-        """y = K_r v at the state of the last :meth:`linearize`, without assembling K_r.
+        """Set y = K_r v at the state of the last :meth:`linearize`, without assembling K_r.
 
         y = P^T (K (P v)) + body block, with the constrained rows alpha_k v_k, exactly the
         product with the matrix of :meth:`jacobian`; K (P v) is assembled as the action of the

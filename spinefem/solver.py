@@ -212,8 +212,11 @@ class IncrementRecord:
 
 
 class _ReducedOperator:
-    """petsc4py Python matrix context: y = K_r(z) x by :meth:`RigidCoupling.apply_jacobian`,
-    or by ``matrix`` (the assembled K_r(z)) when the solver has set one."""
+    """petsc4py Python matrix context: y = K_r(z) x.
+
+    By :meth:`RigidCoupling.apply_jacobian`, or by ``matrix`` (the assembled K_r(z)) when the
+    solver has set one.
+    """
 
     def __init__(self, coupling: RigidCoupling) -> None:
         self.coupling = coupling
