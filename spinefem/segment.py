@@ -69,6 +69,8 @@ __all__ = ["Segment", "State"]
 
 #: The vertebrae above and below each level: (cranial, caudal).
 LEVEL_BODIES = {"L4-L5": ("L4", "L5"), "L5-S1": ("L5", "S1")}
+#: a rotation ramp towards a mark aims at this much above the mark's moment (Segment.moment)
+AIM_MARGIN = 0.02
 
 
 @dataclass
@@ -626,11 +628,13 @@ class Segment:
             if callback is not None:
                 callback(state)
 
-        def release(target: float) -> Any:
+        def release(target: float, predictor: Any = None) -> Any:
             """Ramp the spatial moment from the current reaction to ``target`` (N*m).
 
             From the reaction that holds the current (rotation-controlled) state to the pure
             moment about the axis, every rotation dof loaded; adaptive, so it can cut back.
+            ``predictor``: the change of z expected over the whole release (the first
+            increment's secant predictor).
             """
             M0 = self.coupling.reactions()[self.loaded_body][1].copy()
             M1 = np.zeros(3)
@@ -641,10 +645,32 @@ class Segment:
                 for i in range(3):
                     body.load(3 + i, float(M[i]))
 
+            if predictor is not None and not _closer(predictor, lambda: apply(1.0)):
+                predictor = None
             apply(0.0)
             recs = solver.solve_path(apply, start=0.0, end=1.0, control="moment",
-                                     initial_increment=1.0, max_increment=1.0)
+                                     initial_increment=1.0, max_increment=1.0,
+                                     first_predictor=None if predictor is None
+                                     else (predictor, 1.0))
             return recs[-1]
+
+        def _closer(dz: Any, load: Callable[[], None]) -> bool:
+            """Is z + dz closer to equilibrium under ``load`` than z (residual norms)?
+
+            An interpolation across a wide bracket can be farther than the crossing state.
+            """
+            c = self.coupling
+            load()
+            c.refresh_constraints()
+            r = c.create_vector()
+            c.residual(solver.z, r)
+            here = r.norm()
+            z = solver.z.copy()
+            z.axpy(1.0, dz)
+            c.residual(z, r)
+            there = r.norm()
+            solver.restore()  # w back at the current state
+            return there < here
 
         theta_origin = theta()
         step = np.radians(0.5)
@@ -667,11 +693,14 @@ class Segment:
                 below: list[tuple[float, float]] = [(base, states[-1].load if states else
                                                      done if np.isfinite(done) else 0.0)]
                 crossed: list[Any] = []
+                below_z = solver.z.copy()  # the state of below[-1]
 
-                def record(rec, target=target, below=below, crossed=crossed) -> None:
+                def record(rec, target=target, below=below, crossed=crossed,
+                           below_z=below_z) -> None:
                     m = measured(rec)
                     if m < target:
                         below.append((theta(), m))
+                        solver.z.copy(below_z)
                         keep(rec, m)
                     else:
                         crossed.append((theta(), m))
@@ -680,11 +709,27 @@ class Segment:
                 if sign * remaining <= 0:
                     raise ConvergenceError(f"{direction}: the rotation reached 45 deg before "
                                            f"{target:g} N*m")
+                def aim(lam, dlam, below=below, target=target, remaining=remaining) -> float:
+                    """The increment that should just cross the mark.
+
+                    From the secant of the last two states below it: on a stiffening curve the
+                    secant underestimates the stiffness ahead, so the mark is crossed, by
+                    little (a short release).
+                    """
+                    if len(below) < 2:
+                        return dlam
+                    (t1, m1), (t2, m2) = below[-2], below[-1]
+                    if m2 <= m1 or t1 == t2:
+                        return dlam
+                    need = (target * (1 + AIM_MARGIN) - m2) * abs(t2 - t1) / (m2 - m1)
+                    return need / abs(remaining)
+
                 solver.solve_path(lambda lam, base=base, remaining=remaining:
                                   body.prescribe(k, base + lam * remaining),
                                   start=0.0, end=1.0, control="rotation",
                                   initial_increment=min(1.0, step / abs(remaining)),
-                                  callback=record, stop=lambda rec, crossed=crossed: bool(crossed))
+                                  callback=record, stop=lambda rec, crossed=crossed: bool(crossed),
+                                  limit_increment=aim)
                 if not crossed:
                     raise ConvergenceError(f"{direction}: the rotation reached 45 deg before "
                                            f"{target:g} N*m")
@@ -699,10 +744,16 @@ class Segment:
                                          np.radians(10.0)))
                 else:
                     step = max(np.radians(0.5), abs(tb - ta))
+                # the mark's state is close to the interpolation between the states that bracket
+                # it: the release starts from there (Newton then needs a few corrections)
+                dz = below_z.copy()
+                dz.axpy(-1.0, solver.z)
+                dz.scale((mb - target) / (mb - ma) if mb > ma else 0.0)
+                below_z.destroy()
                 try:
                     # down from the crossing: on a stiffening curve Newton approaches the
                     # target from the stiff side
-                    rec = release(target)
+                    rec = release(target, dz)
                 except ConvergenceError as exc:
                     # back to the crossing state under rotation control, then bracket closer
                     if self.comm.rank == 0:
