@@ -238,6 +238,22 @@ class RomStudy:
                              "(0, 45] deg")
         parse_swelling_dT(self.swelling_dT)
 
+    @property
+    def params(self) -> dict[str, Any]:
+        """The options and the configuration that define a direction's case (checked on --resume).
+
+        Not the directions (a case is one of them), ``mirror`` (:meth:`run` solves a derived case
+        again under --no-mirror) or the experiments (only plotted); ``max_rotation_deg`` only
+        under rotation control, the only one it changes.
+        """
+        from spinefem.study import config_sha256
+
+        return {"segment": self.segment, "stage": self.stage, "moment_Nm": self.moment_Nm,
+                "control": self.control,
+                "max_rotation_deg": self.max_rotation_deg if self.control == "rotation" else None,
+                "refine": self.refine, "swelling_dT": self.swelling_dT,
+                "config_sha256": config_sha256(self.config)}
+
     # -------------------------------------------------------------- one direction
     def run_case(self, direction: str, comm: Any, cache: dict, out: Path | None,
                  check_mirror: bool = False) -> dict:
@@ -270,6 +286,7 @@ class RomStudy:
         cache["neutral"].copy(seg.solver.z)
         seg.solver.restore()
         its0 = seg.solver.total_iterations
+        params = self.params
         index, sign = primary_index(direction)
         states: list[dict] = []
         # where the saved state of the last mark is: {"state_dir", "n_states", "progress"}
@@ -291,7 +308,7 @@ class RomStudy:
                 saved.update(state_dir=name, n_states=len(states), progress=dict(seg.progress))
             if out is not None and comm.rank == 0:
                 atomic_write_json(out / "cases" / f"{direction}.json",
-                                  {"direction": direction, "complete": False,
+                                  {"direction": direction, "complete": False, "params": params,
                                    "states": states, "resume": dict(saved) or None})
                 if mark:  # the record points to the new state: the earlier ones can go
                     remove_states(out / "cases", direction, keep=saved["state_dir"])
@@ -311,7 +328,7 @@ class RomStudy:
                              marks=[i / 20 for i in range(1, 20)], callback=progress)
             except _PeakReached:
                 pass
-        result = {"direction": direction, "complete": True, "states": states,
+        result = {"direction": direction, "complete": True, "params": params, "states": states,
                   "swelling": cache["swell"], "dofs": seg.dofs,
                   "newton_iterations": seg.solver.total_iterations - its0,
                   "increments": len(states), "seconds": time.perf_counter() - start,
@@ -327,16 +344,49 @@ class RomStudy:
         """Called once the state of a mark is on disk (a hook for tests of interruption)."""
 
     # -------------------------------------------------------------- the study
+    def stored_cases(self, path: Path) -> tuple[dict[str, dict], dict[str, dict]]:
+        """The case records in ``path/cases`` to keep and to continue, by direction (rank 0).
+
+        Only the requested directions' records are read. Each must be of :attr:`params`, else an
+        InputError (:func:`spinefem.study.check_resume_params`); nothing is written. Kept: the
+        complete cases (under --no-mirror not the derived ones, which are solved again);
+        continued: the incomplete ones that saved a state.
+        """
+        import json
+
+        from spinefem.study import check_resume_params
+
+        done: dict[str, dict] = {}
+        partial: dict[str, dict] = {}
+        params = self.params
+        for direction in self.directions:
+            case = path / "cases" / f"{direction}.json"
+            if not case.exists():
+                continue
+            data = json.loads(case.read_text())
+            check_resume_params(case, data.get("params"), params)
+            if data.get("complete") and (self.mirror or "mirrored_from" not in data):
+                done[direction] = data
+            elif not data.get("complete") and data.get("resume"):
+                partial[direction] = data
+        return done, partial
+
     def run(self, out: str | Path | None = None, force: bool = False,
             resume: bool = False) -> dict[str, Any]:
-        """Run every direction (collective on COMM_WORLD) and write the results to ``out``."""
-        import json
+        """Run every direction (collective on COMM_WORLD) and write the results to ``out``.
+
+        ``resume``: the complete cases in ``out`` of the same options and configuration are
+        kept, an interrupted one continues from its last saved mark, and the temporary files of
+        a killed run are removed. Other options or another configuration: an InputError on
+        every rank, before any file changes.
+        """
         import time
 
         from mpi4py import MPI
 
         from spinefem.experiments import shipped_rom
         from spinefem.outputs import prepare_output_dir
+        from spinefem.study import remove_temporaries
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
@@ -345,19 +395,19 @@ class RomStudy:
         self._partial = {}
         if out is not None:
             path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
+            error = None
             if comm.rank == 0:
                 (path / "cases").mkdir(exist_ok=True)
                 if resume:
-                    for case in (path / "cases").glob("*.json"):
-                        data = json.loads(case.read_text())
-                        # --no-mirror: a direction derived by reflection is solved again
-                        if data.get("complete") and (self.mirror or
-                                                     "mirrored_from" not in data):
-                            done[data["direction"]] = data
-                        elif not data.get("complete") and data.get("resume"):
-                            self._partial[data["direction"]] = data
-            done = comm.bcast(done, root=0)
-            self._partial = comm.bcast(self._partial, root=0)
+                    try:
+                        done, self._partial = self.stored_cases(path)
+                        remove_temporaries(path, path / "cases")
+                    except Exception as exc:  # raised on every rank below
+                        error = exc
+            error = comm.bcast(error, root=0)
+            if error is not None:
+                raise error
+            done, self._partial = comm.bcast((done, self._partial), root=0)
         by_dir = self.solve_directions(done, {}, path, comm)
         self._collect([by_dir[d] for d in self.directions], time.perf_counter() - start,
                       comm.size)

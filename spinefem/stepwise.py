@@ -176,18 +176,36 @@ class StepwiseStudy:
 
     def run(self, out: str | Path | None = None, force: bool = False,
             resume: bool = False) -> dict[str, Any]:
-        """Run every stage (collective on COMM_WORLD) and write the results to ``out``."""
+        """Run every stage (collective on COMM_WORLD) and write the results to ``out``.
+
+        ``resume``: each stage resumes as ``spinefem rom --resume`` does; the records of every
+        stage are checked (:meth:`spinefem.rom.RomStudy.stored_cases`) before any stage runs,
+        so other options or another configuration are an InputError before any file changes.
+        """
         import time
 
         from mpi4py import MPI
 
         from spinefem.outputs import prepare_output_dir
+        from spinefem.study import remove_temporaries
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
         path = None
         if out is not None:
             path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
+        if path is not None and resume:
+            error = None
+            if comm.rank == 0:
+                try:
+                    for stage in self.stages:
+                        self._study(stage).stored_cases(path / "stages" / stage)
+                    remove_temporaries(path)  # the stages' own: by their RomStudy.run
+                except Exception as exc:  # raised on every rank below
+                    error = exc
+            error = comm.bcast(error, root=0)
+            if error is not None:
+                raise error
         self.curves = []
         for stage in self.stages:
             study = self._study(stage)

@@ -87,10 +87,14 @@ def check_resume_params(record: Any, stored: dict[str, Any] | None,
 
     ``params``: what defines the run (the options, and ``config_sha256`` from
     :func:`config_sha256`). Raises an InputError of one line that names what differs (an
-    option with its stored value when that is short) and the fix. Touches no file and no
-    communicator: call it on rank 0 and broadcast the verdict before the run changes anything.
+    option with its stored value when that is short; a record without params says so) and the
+    fix. Touches no file and no communicator: call it on rank 0 and broadcast the verdict
+    before the run changes anything.
     """
-    stored = stored or {}
+    if not stored:  # a record of a version that recorded neither
+        raise InputError(f"--resume: {record} records neither the options nor the configuration "
+                         "it was run with (written by an earlier spinefem); use another --out, "
+                         "or --force to start again")
     if stored == params:
         return
     differ = sorted(k for k in {*stored, *params} if stored.get(k) != params.get(k))

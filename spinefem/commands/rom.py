@@ -20,7 +20,10 @@ Writes DIR/rom.csv (level,direction,stage,moment_Nm,rotation_deg,coupled_*), DIR
 points and their sources) and DIR/cases/*.json (each direction as it goes, with the model's
 state at its last pure-moment mark in DIR/cases/DIRECTION.stateN/). --resume keeps the completed
 directions and continues an interrupted one from its last mark (moment control, the same number
-of ranks per direction; otherwise that direction starts again).
+of ranks per direction; otherwise that direction starts again). --resume with other options
+(segment, stage, moment, control, refinement, swelling) or another configuration (the values
+--config resolves to) than a stored direction is an error (exit code 2); other --directions
+only add or leave out directions.
 """
 
 from __future__ import annotations
@@ -64,8 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "reflecting one (to check the symmetry, or compare solver paths); "
                              "the reflection is used only on a verified mirror-symmetric model")
     parser.add_argument("--resume", action="store_true",
-                        help="continue a run in --out: completed directions are kept, an "
-                             "interrupted one continues from its last pure-moment mark")
+                        help="continue a run in --out (same options and configuration): "
+                             "completed directions are kept, an interrupted one continues from "
+                             "its last pure-moment mark")
 
 
 def run(args: argparse.Namespace) -> int:

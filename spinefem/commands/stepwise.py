@@ -9,7 +9,9 @@ Writes DIR/rom.csv (level,direction,stage,moment_Nm,rotation_deg,coupled_*; all 
 DIR/summary.json (ROM at the peak moment by stage, level and direction, neutral zones, the
 stage-order check, model against experiment, provenance), DIR/stepwise_DIRECTION.png (one curve
 per stage with the experimental points: shipped for disc and intact, more with --experiments)
-and DIR/stages/STAGE/ (each stage's complete rom result; --resume continues from them).
+and DIR/stages/STAGE/ (each stage's complete rom result; --resume continues from them, as
+``spinefem rom --resume`` does). --resume with other options or another configuration (the
+values --config resolves to) than a stored stage is an error (exit code 2), before any stage runs.
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="experimental ROM data with a stage column (format of "
                              "spinefem/data/rom_*.csv); may be repeated")
     parser.add_argument("--resume", action="store_true",
-                        help="continue a run in --out: completed stages and directions are kept")
+                        help="continue a run in --out (same options and configuration): "
+                             "completed stages and directions are kept")
 
 
 def parse_stages(text: str) -> list[str]:

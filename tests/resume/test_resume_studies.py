@@ -1,7 +1,8 @@
 """--resume of compression, lifting and disc-response: a run SIGKILLed after a saved mark and
 resumed ends with the same result files as an uninterrupted run (serially and on 2 ranks);
 --resume with other options or another configuration is one line and exit 2, and leaves the
-run's files as they were.
+run's files as they were (also for rom and stepwise, whose kill-and-resume tests are in
+tests/test_rom.py and tests/test_reliability.py).
 
 Each run is a ``spinefem`` subprocess on the coarse mesh (``kill_at_mark.py`` kills rank 0 right
 after the case record of a given mark is written); the reference is an uninterrupted run on the
@@ -313,3 +314,68 @@ def test_check_resume_params_names_what_differs_and_the_fix():
             assert text in message, message
         for text in not_says:
             assert text not in message, message
+    for stored in (None, {}):  # a record of a version that recorded no params at all
+        with pytest.raises(InputError) as info:
+            check_resume_params("r.json", stored, run)
+        message = str(info.value)
+        assert "\n" not in message and message.startswith("--resume: r.json records neither")
+        assert "--force" in message and "None" not in message, message
+
+
+# ------------------------------------------------------------------------------------------------
+# rom, and stepwise (each stage a rom run)
+
+ROM = ["rom", "--config", str(COARSE), "--segment", "L4-L5", "--stage", "disc", "--directions",
+       "flexion", "--moment-Nm", "2.5"]
+STEPWISE = ["stepwise", "--config", str(COARSE), "--stages", "disc", "--directions", "flexion",
+            "--moment-Nm", "2.5"]
+
+
+@pytest.mark.parametrize("args", [ROM, STEPWISE], ids=["rom", "stepwise"])
+def test_rom_resume_refuses_other_options_or_configuration(tmp_path, monkeypatch, args):
+    """A completed run holding a killed run's temporary files, resumed with a changed TOML, with
+    another moment, or from a record without params: one line, exit 2, not a byte changed.
+    Resumed as it was run: the case is kept (nothing solved), the temporaries are removed."""
+    from spinefem.rom import RomStudy
+
+    out = tmp_path / "out"
+    code, err = _inprocess([*args, "--out", str(out)])
+    assert code == 0, err
+    cases = out / "cases" if args[0] == "rom" else out / "stages" / "disc" / "cases"
+    temporaries = [out / ".rom.csv.tmp-1", cases / ".flexion.json.tmp-1"]
+    for tmp in temporaries:
+        tmp.write_text("left by a killed run")
+    before = _file_bytes(out)
+
+    def refused(argv: list[str], says: list[str]) -> None:
+        code, err = _inprocess([*argv, "--out", str(out), "--resume"])
+        lines = [line for line in err.splitlines() if line.strip()]
+        assert code == 2 and len(lines) == 1, err
+        for text in [*says, "flexion.json", "--force"]:
+            assert text in lines[0], err
+        assert "Traceback" not in err
+        assert _file_bytes(out) == before
+
+    refused([*args[:2], str(_changed_config(tmp_path)), *args[3:]],
+            ["another configuration", "same configuration"])
+    refused([*args[:-1], "2.0"], ["other options (moment_Nm = 2.5)"])
+    if args[0] == "stepwise":  # a stage not run yet is not run before the refusal either
+        refused([*args[:4], "annulus_only,disc", *args[5:-1], "2.0"], ["moment_Nm = 2.5"])
+    record = (cases / "flexion.json").read_bytes()
+    old = json.loads(record)
+    del old["params"]  # as rom wrote it before it recorded them
+    (cases / "flexion.json").write_text(json.dumps(old))
+    before = _file_bytes(out)
+    refused(args, ["records neither"])
+    (cases / "flexion.json").write_bytes(record)
+
+    def no_solve(*_args, **_kwargs):
+        raise AssertionError("a completed direction was solved again")
+
+    monkeypatch.setattr(RomStudy, "run_case", no_solve)
+    rom_csv = (out / "rom.csv").read_bytes()
+    code, err = _inprocess([*args, "--out", str(out), "--resume"])
+    assert code == 0, err
+    assert not any(tmp.exists() for tmp in temporaries)
+    assert (out / "rom.csv").read_bytes() == rom_csv
+    assert (cases / "flexion.json").read_bytes() == record
