@@ -574,9 +574,11 @@ class Segment:
         soft about its reference state (slack fibres) and its tangent changes abruptly as fibres
         are recruited, so Newton under a prescribed moment overshoots and crawls, while a
         prescribed rotation converges in a few iterations. For each mark m the primary rotation
-        is ramped (adaptive increments, other dofs free) until the reaction moment passes m; the
-        state is then released to the pure moment m exactly: the spatial moment on the loaded
-        body is ramped from the reaction that holds the crossing state (whose off-axis
+        is ramped (adaptive increments, other dofs free, shortened to aim at ``AIM_MARGIN`` above
+        m from the secant of the last two states) until the reaction moment passes m; the state
+        is then released to the pure moment m exactly, starting from the interpolation between
+        the two states that bracket m when that is closer to equilibrium: the spatial moment on
+        the loaded body is ramped from the reaction that holds the crossing state (whose off-axis
         components the prescribed rotation left) to m about the axis, every rotation dof loaded.
         Coming down a stiffening moment-rotation curve, Newton approaches from the stiff side and
         converges in a few iterations. Should that release fail, the rotation that gives m is
@@ -645,7 +647,7 @@ class Segment:
                 for i in range(3):
                     body.load(3 + i, float(M[i]))
 
-            if predictor is not None and not _closer(predictor, lambda: apply(1.0)):
+            if predictor is not None and not closer_to_equilibrium(predictor, lambda: apply(1.0)):
                 predictor = None
             apply(0.0)
             recs = solver.solve_path(apply, start=0.0, end=1.0, control="moment",
@@ -654,10 +656,11 @@ class Segment:
                                      else (predictor, 1.0))
             return recs[-1]
 
-        def _closer(dz: Any, load: Callable[[], None]) -> bool:
-            """Is z + dz closer to equilibrium under ``load`` than z (residual norms)?
+        def closer_to_equilibrium(dz: Any, load: Callable[[], None]) -> bool:
+            """Return whether z + dz is closer to equilibrium under ``load`` than z.
 
-            An interpolation across a wide bracket can be farther than the crossing state.
+            By the residual norms: an interpolation across a wide bracket can be farther from it
+            than the crossing state.
             """
             c = self.coupling
             load()
@@ -709,6 +712,7 @@ class Segment:
                 if sign * remaining <= 0:
                     raise ConvergenceError(f"{direction}: the rotation reached 45 deg before "
                                            f"{target:g} N*m")
+
                 def aim(lam, dlam, below=below, target=target, remaining=remaining) -> float:
                     """The increment that should just cross the mark.
 
