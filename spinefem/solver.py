@@ -107,6 +107,11 @@ class SolverParameters:
                            "the last converged state (Newton's first step is the linear predictor)")
     linear_solver: str = param("mumps", "-", "design.md: MUMPS factorised a 55k-dof disc in 2 s",
                                choices=("mumps", "superlu_dist"))
+    out_of_core: bool = param(False, "-", "spinefem default: in core is faster while the "
+                              "factors fit (refine 3, about 0.8 million dofs, did not fit 24 GiB)",
+                              choices=(False, True),
+                              doc="MUMPS keeps its LU factors on disk (ICNTL(22) = 1; directory "
+                              "$MUMPS_OOC_TMPDIR, default /tmp)")
     factorisation: str = param("when_slow", "-", "spinefem default: the LU factorisation was "
                                "~70 % of the wall time with one per Newton iteration",
                                choices=("when_slow", "every_iteration"),
@@ -163,11 +168,13 @@ class SolverParameters:
             if "choices" in f.metadata:
                 if v not in f.metadata["choices"]:
                     raise InputError(f"solver.{f.name} = {v!r} is not one of "
-                                     f"{', '.join(f.metadata['choices'])}")
+                                     f"{', '.join(map(str, f.metadata['choices']))}")
                 continue
             lo, hi = f.metadata["bounds"]
             if not lo <= v <= hi:
                 raise InputError(f"solver.{f.name} = {v} is outside [{lo}, {hi}]")
+        if self.out_of_core and self.linear_solver != "mumps":
+            raise InputError("solver.out_of_core = true needs solver.linear_solver = \"mumps\"")
         if self.min_increment > self.initial_increment:
             raise InputError(f"solver.min_increment = {self.min_increment} exceeds "
                              f"solver.initial_increment = {self.initial_increment}")
@@ -289,6 +296,10 @@ class NewtonSolver:
         else:
             ksp.setType("preonly")
         snes.setFromOptions()
+        if p.out_of_core:  # on this solver's factor only
+            ksp.setOperators(Kr, self._Kp if self._lagged else Kr)
+            pc.setFactorSetUpSolverType()
+            pc.getFactorMatrix().setMumpsIcntl(22, 1)
         self.snes = snes
         #: LU factorisations made (numeric; the symbolic one is made once), GMRES iterations
         #: and GMRES solves that stopped at krylov_max_iterations on an old factorisation

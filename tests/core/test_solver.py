@@ -266,3 +266,21 @@ def test_limit_increment_shortens_increments_but_not_below_a_quarter(comm):
         lam = rec.load_factor
     assert recs[0].load_factor == pytest.approx(0.2)
     assert recs[1].load_factor - recs[0].load_factor < 0.2  # shortened from 0.3 to 0.075
+
+
+def test_out_of_core_factorisation_gives_the_same_path(comm):
+    """MUMPS with its factors on disk (ICNTL(22) = 1) reaches the in-core state."""
+    finals = []
+    for ooc in (False, True):
+        c, b = _rotated_pair(comm)
+        solver = NewtonSolver(c, SolverParameters(out_of_core=ooc, initial_increment=0.5))
+        recs = solver.solve_path(lambda lam, top=b["L4"]: top.prescribe("ry", 0.1 * lam))
+        F = solver.snes.getKSP().getPC().getFactorMatrix()
+        assert F.getMumpsIcntl(22) == int(ooc)
+        finals.append(np.r_[recs[-1].rotations["L5"], recs[-1].translations["L5"]])
+    assert np.allclose(finals[0], finals[1], rtol=1e-10, atol=1e-13)
+
+
+def test_out_of_core_needs_mumps():
+    with pytest.raises(InputError, match="out_of_core"):
+        SolverParameters(out_of_core=True, linear_solver="superlu_dist")
