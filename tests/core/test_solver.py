@@ -268,8 +268,12 @@ def test_limit_increment_shortens_increments_but_not_below_a_quarter(comm):
     assert recs[1].load_factor - recs[0].load_factor < 0.2  # shortened from 0.3 to 0.075
 
 
-def test_out_of_core_factorisation_gives_the_same_path(comm):
-    """MUMPS with its factors on disk (ICNTL(22) = 1) reaches the in-core state."""
+def test_out_of_core_factorisation_gives_the_same_path(comm, tmp_path, monkeypatch):
+    """MUMPS with its factors on disk (ICNTL(22) = 1, in $MUMPS_OOC_TMPDIR) reaches the in-core
+    state, and its files go with the solver's PETSc objects."""
+    ooc_dir = tmp_path / "ooc"
+    ooc_dir.mkdir()
+    monkeypatch.setenv("MUMPS_OOC_TMPDIR", str(ooc_dir))
     finals = []
     for ooc in (False, True):
         c, b = _rotated_pair(comm)
@@ -277,7 +281,11 @@ def test_out_of_core_factorisation_gives_the_same_path(comm):
         recs = solver.solve_path(lambda lam, top=b["L4"]: top.prescribe("ry", 0.1 * lam))
         F = solver.snes.getKSP().getPC().getFactorMatrix()
         assert F.getMumpsIcntl(22) == int(ooc)
+        del F
+        assert bool(list(ooc_dir.iterdir())) == ooc  # the factors are on disk
         finals.append(np.r_[recs[-1].rotations["L5"], recs[-1].translations["L5"]])
+        solver.snes.destroy()
+        assert not list(ooc_dir.iterdir())
     assert np.allclose(finals[0], finals[1], rtol=1e-10, atol=1e-13)
 
 
