@@ -57,6 +57,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -300,6 +301,9 @@ class NewtonSolver:
             ksp.setOperators(Kr, self._Kp if self._lagged else Kr)
             pc.setFactorSetUpSolverType()
             pc.getFactorMatrix().setMumpsIcntl(22, 1)
+            # MUMPS deletes its factor files when the factor is destroyed, which PETSc does not
+            # do at exit: destroy the SNES (and with it the factor) with this solver or at exit
+            weakref.finalize(self, snes.destroy)
         self.snes = snes
         #: LU factorisations made (numeric; the symbolic one is made once), GMRES iterations
         #: and GMRES solves that stopped at krylov_max_iterations on an old factorisation

@@ -292,3 +292,34 @@ def test_out_of_core_factorisation_gives_the_same_path(comm, tmp_path, monkeypat
 def test_out_of_core_needs_mumps():
     with pytest.raises(InputError, match="out_of_core"):
         SolverParameters(out_of_core=True, linear_solver="superlu_dist")
+
+
+@pytest.mark.serial
+def test_out_of_core_files_are_removed_when_the_process_ends(tmp_path):
+    """PETSc does not destroy a solver's objects at exit and MUMPS only deletes its factor files
+    when the factor is destroyed: a process that ends without destroying them leaves the
+    files (17 GiB at refine 3); the solver destroys its SNES at exit."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).parent
+    code = (
+        f"import sys; sys.path.insert(0, {str(here)!r})\n"
+        "import os, spinefem\n"
+        "from core_helpers import three_bodies\n"
+        "from mpi4py import MPI\n"
+        "from spinefem.coupling import RigidCoupling\n"
+        "from spinefem.solver import NewtonSolver, SolverParameters\n"
+        "w, F, J, _, b = three_bodies(MPI.COMM_WORLD, n=(3, 3, 2))\n"
+        "b['S1'].fix(); b['L5'].free(); b['L4'].free()\n"
+        "c = RigidCoupling(w, F, J, list(b.values()))\n"
+        "s = NewtonSolver(c, SolverParameters(out_of_core=True, initial_increment=0.5))\n"
+        "s.solve_path(lambda lam: b['L4'].prescribe('ry', 0.1 * lam))\n"
+        "print(len(os.listdir(os.environ['MUMPS_OOC_TMPDIR'])))\n")
+    env = {**os.environ, "MUMPS_OOC_TMPDIR": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True)
+    assert int(out.stdout.split()[-1]) > 0  # the factors were on disk
+    assert not list(tmp_path.iterdir())
