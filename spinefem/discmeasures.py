@@ -691,7 +691,7 @@ class CompressionStudy:
         import time
 
         from spinefem.outputs import atomic_write_json, prepare_output_dir
-        from spinefem.study import remove_states, remove_temporaries, run_cases
+        from spinefem.study import on_root, remove_states, remove_temporaries, run_cases
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
@@ -699,21 +699,17 @@ class CompressionStudy:
         done = None
         if out is not None:
             path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
-            error = None
-            if comm.rank == 0:
+
+            def check() -> dict | None:
                 (path / "cases").mkdir(exist_ok=True)
-                if resume:
-                    try:
-                        done = _check_resume(path, "compression", self.params)
-                        remove_temporaries(path, path / "cases")
-                    except Exception as exc:  # raised on every rank below
-                        error = exc
-                else:  # a fresh run (--force): no state of an earlier one may remain
+                if not resume:  # a fresh run (--force): no state of an earlier one may remain
                     remove_states(path / "cases", "compression")
-            error = comm.bcast(error, root=0)
-            if error is not None:
-                raise error
-            done = comm.bcast(done, root=0)
+                    return None
+                stored = _check_resume(path, "compression", self.params)
+                remove_temporaries(path, path / "cases")
+                return stored
+
+            done = on_root(comm, check)
         partial = None
         if done is not None and not done.get("complete"):
             partial, done = done, None
@@ -1073,7 +1069,7 @@ class DiscResponseStudy:
         import time
 
         from spinefem.outputs import atomic_write_json, prepare_output_dir
-        from spinefem.study import remove_states, remove_temporaries, run_cases
+        from spinefem.study import on_root, remove_states, remove_temporaries, run_cases
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
@@ -1082,25 +1078,21 @@ class DiscResponseStudy:
         partial: dict[tuple[str, str], dict] = {}
         if out is not None:
             path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
-            error = None
-            if comm.rank == 0:
+
+            def check() -> tuple[dict, dict]:
                 (path / "cases").mkdir(exist_ok=True)
-                try:
-                    for case in self.cases:
-                        if not resume:  # a fresh run (--force): no earlier state may remain
-                            remove_states(path / "cases", "_".join(case))
-                            continue
-                        data = _check_resume(path, "_".join(case), self.params)
-                        if data is not None:
-                            (done if data.get("complete") else partial)[case] = data
-                    if resume:  # every case checked: nothing changed on disk before
-                        remove_temporaries(path, path / "cases")
-                except Exception as exc:  # raised on every rank below
-                    error = exc
-            error = comm.bcast(error, root=0)
-            if error is not None:
-                raise error
-            done, partial = comm.bcast((done, partial), root=0)
+                for case in self.cases:
+                    if not resume:  # a fresh run (--force): no earlier state may remain
+                        remove_states(path / "cases", "_".join(case))
+                        continue
+                    data = _check_resume(path, "_".join(case), self.params)
+                    if data is not None:
+                        (done if data.get("complete") else partial)[case] = data
+                if resume:  # every case checked: nothing changed on disk before
+                    remove_temporaries(path, path / "cases")
+                return done, partial
+
+            done, partial = on_root(comm, check)
         todo = [c for c in self.cases if c not in done]
         cache: dict = {}
 

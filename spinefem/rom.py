@@ -386,7 +386,7 @@ class RomStudy:
 
         from spinefem.experiments import shipped_rom
         from spinefem.outputs import prepare_output_dir
-        from spinefem.study import remove_temporaries
+        from spinefem.study import on_root, remove_temporaries
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
@@ -395,19 +395,16 @@ class RomStudy:
         self._partial = {}
         if out is not None:
             path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
-            error = None
-            if comm.rank == 0:
+
+            def check() -> tuple[dict, dict]:
                 (path / "cases").mkdir(exist_ok=True)
-                if resume:
-                    try:
-                        done, self._partial = self.stored_cases(path)
-                        remove_temporaries(path, path / "cases")
-                    except Exception as exc:  # raised on every rank below
-                        error = exc
-            error = comm.bcast(error, root=0)
-            if error is not None:
-                raise error
-            done, self._partial = comm.bcast((done, self._partial), root=0)
+                if not resume:
+                    return {}, {}
+                stored = self.stored_cases(path)
+                remove_temporaries(path, path / "cases")
+                return stored
+
+            done, self._partial = on_root(comm, check)
         by_dir = self.solve_directions(done, {}, path, comm)
         self._collect([by_dir[d] for d in self.directions], time.perf_counter() - start,
                       comm.size)

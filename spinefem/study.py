@@ -20,7 +20,7 @@ from mpi4py import MPI
 from spinefem.errors import InputError
 
 __all__ = ["check_resume_params", "config_sha256", "continue_from_mark", "load_mark_state",
-           "remove_states", "remove_temporaries", "run_cases", "save_mark_state"]
+           "on_root", "remove_states", "remove_temporaries", "run_cases", "save_mark_state"]
 
 
 def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
@@ -60,6 +60,25 @@ def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
     for part in gathered:
         out.update(part)
     return [out[i] for i in range(len(cases))]
+
+
+def on_root[T](comm: MPI.Comm, work: Callable[[], T]) -> T:
+    """Run ``work()`` on rank 0 alone and return its result on every rank (collective).
+
+    An exception it raises is raised on every rank, so that all ranks stop together (file
+    checks and clean-ups of an output directory are done once, by rank 0).
+    """
+    result: Any = None
+    error: Exception | None = None
+    if comm.rank == 0:
+        try:
+            result = work()
+        except Exception as exc:  # raised on every rank below
+            error = exc
+    error = comm.bcast(error, root=0)
+    if error is not None:
+        raise error
+    return comm.bcast(result, root=0)
 
 
 # ------------------------------------------------------------------------------------------------
