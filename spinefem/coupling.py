@@ -76,6 +76,17 @@ def _ptap(K: PETSc.Mat, P: PETSc.Mat) -> PETSc.Mat:
             opts.delValue("matptap_via")
 
 
+def _assemble_owned(b: PETSc.Vec, form: fem.Form) -> None:
+    """Assemble the vector ``form`` into the ghosted ``b`` anew.
+
+    The ghost contributions are summed into their owners.
+    """
+    with b.localForm() as loc:
+        loc.set(0.0)
+    fem_petsc.assemble_vector(b, form)
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+
 class _Slaves:
     """The owned slave dofs of one body: local W index, global W index, component, X - X_b."""
 
@@ -360,10 +371,7 @@ class RigidCoupling:
     # ----------------------------------------------------------------------------- residual
     def _assemble_w_residual(self) -> np.ndarray:
         with Timer("spinefem: assemble residual"):
-            with self._R.localForm() as loc:
-                loc.set(0.0)
-            fem_petsc.assemble_vector(self._R, self.F)
-            self._R.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            _assemble_owned(self._R, self.F)
         return self._R.getArray(readonly=True)
 
     def _element_terms(self):
@@ -526,10 +534,7 @@ class RigidCoupling:
             x = self._xfun.x.array
             x[: self.n_owned] = self._xw.getArray(readonly=True)
             self._xfun.x.scatter_forward()
-            with self._b.localForm() as loc:
-                loc.set(0.0)
-            fem_petsc.assemble_vector(self._b, self._action)
-            self._b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            _assemble_owned(self._b, self._action)
             self.P.multTranspose(self._b, y)
             if self.comm.rank == self.owner:
                 out = y.getArray()

@@ -791,35 +791,30 @@ def _stored_postures(cases: Any, run_params: dict[str, Any], resume: bool, comm:
     import json
 
     from spinefem.outputs import atomic_write_json
-    from spinefem.study import check_resume_params, remove_states, remove_temporaries
+    from spinefem.study import check_resume_params, on_root, remove_states, remove_temporaries
 
-    error, stored, previous = None, {}, None
-    if comm.rank == 0:
+    def check() -> tuple[dict[int, Any], Any]:
         cases.mkdir(exist_ok=True)
         run_file = cases / "lifting.json"
         previous = json.loads(run_file.read_text()) if resume and run_file.exists() else None
-        try:
-            if previous is not None:
-                check_resume_params(run_file, previous.get("params"), run_params)
-        except InputError as exc:  # raised on every rank below
-            error = exc
+        stored: dict[int, Any] = {}
+        if previous is not None:
+            check_resume_params(run_file, previous.get("params"), run_params)
+        if resume:
+            remove_temporaries(cases.parent, cases)
+        if previous is not None:
+            for path in sorted(cases.glob("posture_*.json")):
+                data = json.loads(path.read_text())
+                stored[int(data["index"])] = data
         else:
-            if resume:
-                remove_temporaries(cases.parent, cases)
-            if previous is not None:
-                for path in sorted(cases.glob("posture_*.json")):
-                    data = json.loads(path.read_text())
-                    stored[int(data["index"])] = data
-            else:
-                for path in cases.glob("posture_*.json"):
-                    path.unlink()
-                remove_states(cases, "posture_*")
-                remove_states(cases, "swelling")
-                atomic_write_json(run_file, {"params": run_params, "complete": False})
-    error = comm.bcast(error, root=0)
-    if error is not None:
-        raise error
-    return comm.bcast((stored, previous), root=0)
+            for path in cases.glob("posture_*.json"):
+                path.unlink()
+            remove_states(cases, "posture_*")
+            remove_states(cases, "swelling")
+            atomic_write_json(run_file, {"params": run_params, "complete": False})
+        return stored, previous
+
+    return on_root(comm, check)
 
 
 def plot_posture(task: Task, postures: Sequence[PostureLoads], path: Any) -> None:

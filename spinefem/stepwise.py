@@ -187,7 +187,7 @@ class StepwiseStudy:
         from mpi4py import MPI
 
         from spinefem.outputs import prepare_output_dir
-        from spinefem.study import remove_temporaries
+        from spinefem.study import on_root, remove_temporaries
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
@@ -195,17 +195,12 @@ class StepwiseStudy:
         if out is not None:
             path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
         if path is not None and resume:
-            error = None
-            if comm.rank == 0:
-                try:
-                    for stage in self.stages:
-                        self._study(stage).stored_cases(path / "stages" / stage)
-                    remove_temporaries(path)  # the stages' own: by their RomStudy.run
-                except Exception as exc:  # raised on every rank below
-                    error = exc
-            error = comm.bcast(error, root=0)
-            if error is not None:
-                raise error
+            def check() -> None:
+                for stage in self.stages:
+                    self._study(stage).stored_cases(path / "stages" / stage)
+                remove_temporaries(path)  # the stages' own: by their RomStudy.run
+
+            on_root(comm, check)
         self.curves = []
         for stage in self.stages:
             study = self._study(stage)
