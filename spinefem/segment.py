@@ -71,6 +71,8 @@ __all__ = ["Segment", "State"]
 LEVEL_BODIES = {"L4-L5": ("L4", "L5"), "L5-S1": ("L5", "S1")}
 #: a rotation ramp towards a mark aims at this much above the mark's moment (Segment.moment)
 AIM_MARGIN = 0.02
+#: Segment.moment reaches each mark above the first by moment control from the mark below
+MOMENT_CONTROL_ABOVE_MARK = True
 
 
 @dataclass
@@ -570,12 +572,19 @@ class Segment:
         """Pure moment (N*m) on the loaded vertebra about the direction's test-frame axis.
 
         The states at the moments ``marks`` (fractions of the peak) are equilibria under the pure
-        moment, exactly. Between them the path is followed in rotation control: a disc is very
-        soft about its reference state (slack fibres) and its tangent changes abruptly as fibres
-        are recruited, so Newton under a prescribed moment overshoots and crawls, while a
-        prescribed rotation converges in a few iterations. For each mark m the primary rotation
-        is ramped (adaptive increments, other dofs free, shortened to aim at ``AIM_MARGIN`` above
-        m from the secant of the last two states) until the reaction moment passes m; the state
+        moment, exactly. Up to the first mark the path is followed in rotation control: a disc
+        is very soft about its reference state (slack fibres) and its tangent changes abruptly
+        as fibres are recruited, so Newton under a prescribed moment from rest overshoots and
+        crawls, while a prescribed rotation converges in a few iterations. Each later mark is
+        reached under moment control from the pure-moment state of the mark below it (every
+        rotation dof loaded, the moment about the axis ramped in adaptive increments from the
+        tangent predictor, whose cut-backs' states are kept): past the neutral zone that took
+        196 instead of 248 Newton iterations on the intact L4-S1 sweep to 10 N*m (B2), to the
+        same marks. Should it fail, the path goes on from its last converged state in rotation
+        control, as to the first mark (``MOMENT_CONTROL_ABOVE_MARK = False``: always). For a
+        rotation-controlled mark m the primary rotation is ramped (adaptive increments, other
+        dofs free, shortened to aim at ``AIM_MARGIN`` above m from the secant of the last two
+        states) until the reaction moment passes m; the state
         is then released to the pure moment m exactly, starting from the interpolation between
         the two states that bracket m when that is closer to equilibrium: the spatial moment on
         the loaded body is ramped from the reaction that holds the crossing state (whose off-axis
@@ -586,7 +595,8 @@ class Segment:
         ``tolerance`` and the release is repeated from there. The first rotation increment
         towards the next mark comes from the chord stiffness across the last one (on a stiffening
         curve it overestimates, so the next mark is usually crossed in one increment). Reported:
-        the rotation-controlled increments below each mark and the pure-moment state at it.
+        the converged increments below each mark (rotation- or moment-controlled) and the
+        pure-moment state at it.
 
         After each mark, :attr:`progress` holds what the rest of the ramp depends on besides the
         state (``direction``, ``moment_Nm``, ``mark_index``, ``step_rad``, ``theta_origin``); it is
@@ -685,11 +695,56 @@ class Segment:
             theta_origin = float(resume["theta_origin"])
             step = float(resume["step_rad"])
             done = float(resume["moment_Nm"])
+        def moment_ramp(source: float, target: float) -> Any:
+            """Pure moment about the axis ramped from the mark ``source`` to ``target`` (N*m).
+
+            From the pure-moment equilibrium at ``source``, every rotation dof loaded; adaptive
+            (a cut-back's converged increments are kept as states). Raises ConvergenceError with
+            the state of the last converged increment kept.
+            """
+            M0, M1 = np.zeros(3), np.zeros(3)
+            M0[index], M1[index] = sign * 1000.0 * source, sign * 1000.0 * target
+
+            def apply(lam: float) -> None:
+                M = M0 + lam * (M1 - M0)
+                for i in range(3):
+                    body.load(3 + i, float(M[i]))
+
+            def between(rec) -> None:
+                if rec.load_factor < 1.0 - 1e-12:
+                    keep(rec, source + rec.load_factor * (target - source))
+
+            apply(0.0)
+            recs = solver.solve_path(apply, start=0.0, end=1.0, control="moment",
+                                     initial_increment=1.0, max_increment=1.0, callback=between)
+            return recs[-1]
+
         self.progress = {}
         with self.timer(direction):
             for target in targets:
                 if target <= done * (1 + 1e-12):
                     continue
+                # the moment of the mark below this one (kept, or resumed from), if any
+                source = states[-1].load if states else done if np.isfinite(done) else None
+                if source is not None and MOMENT_CONTROL_ABOVE_MARK:
+                    try:
+                        rec = moment_ramp(source, target)
+                    except ConvergenceError as exc:
+                        # on from the last converged state in rotation control
+                        if self.comm.rank == 0:
+                            log.info("%s: moment control from %g to %g N*m failed (%s); "
+                                     "rotation control from %g N*m", direction, source, target,
+                                     exc, states[-1].load if states else source)
+                        self._free_rotations_except(k)
+                        solver.restore()
+                    else:
+                        self.progress = {"direction": direction, "moment_Nm": target,
+                                         "mark_index": targets.index(target),
+                                         "step_rad": float(step), "theta_origin": theta_origin}
+                        keep(rec, target)
+                        continue
+                else:
+                    self._free_rotations_except(k)
                 base = theta()
                 body.prescribe(k, base)
                 # the moment at the base: the last mark's (kept, or resumed from), else zero
@@ -782,8 +837,6 @@ class Segment:
                                  "mark_index": targets.index(target),
                                  "step_rad": float(step), "theta_origin": theta_origin}
                 keep(rec, target)
-                self._free_rotations_except(k)
-                body.prescribe(k, theta())  # back to rotation control, same equilibrium
         return states
 
     def rotation(self, direction: str, peak_deg: float, marks: Sequence[float] = (1.0,),
