@@ -27,8 +27,13 @@ def uninterrupted():
 
     seg = _segment(MPI.COMM_WORLD)
     seg.swell()
+    n = len(seg.solver.records)
     states = seg.moment("lateral_bending_left", 2.5, marks=MARKS)
+    RECORDS[:] = seg.solver.records[n:]
     return states
+
+
+RECORDS: list = []  # the solver's increments of the uninterrupted ramp
 
 
 def test_marks_are_pure_moment_equilibria(uninterrupted):
@@ -67,6 +72,46 @@ def test_resume_after_a_mark_gives_the_same_numbers(uninterrupted, comm, mpi_tmp
         np.testing.assert_allclose(a.level_rotation_deg["L4-L5"], b.level_rotation_deg["L4-L5"],
                                    rtol=0, atol=1e-9)
         np.testing.assert_allclose(a.applied_moment_Nm, b.applied_moment_Nm, atol=1e-9)
+
+
+def test_marks_above_the_first_are_reached_in_moment_control(uninterrupted):
+    controls = [r.control for r in RECORDS]
+    # to 1 N*m: rotation ramp, then the release to the pure moment; to 2.5 N*m: moment only
+    first_moment = controls.index("moment")
+    assert "rotation" in controls[:first_moment]
+    assert RECORDS[first_moment].load_factor == 1.0  # the release of the first mark
+    assert set(controls[first_moment:]) == {"moment"}
+    assert len(controls) > first_moment + 1
+
+
+def test_a_failed_moment_control_goes_on_in_rotation_control(uninterrupted, comm, monkeypatch):
+    """The fallback reaches the same pure-moment equilibrium at 2.5 N*m."""
+    from spinefem.errors import ConvergenceError
+
+    seg = _segment(comm)
+    seg.swell()
+    solve_path = seg.solver.solve_path
+    calls = []
+
+    def fail_the_moment_ramp(apply_load, **kw):
+        if kw.get("control") == "moment":
+            calls.append(kw)
+            if len(calls) == 2:  # the first is the release of 1 N*m, the second the ramp on
+                raise ConvergenceError("test: moment control fails")
+        return solve_path(apply_load, **kw)
+
+    monkeypatch.setattr(seg.solver, "solve_path", fail_the_moment_ramp)
+    n = len(seg.solver.records)
+    states = seg.moment("lateral_bending_left", 2.5, marks=MARKS)
+    controls = [r.control for r in seg.solver.records[n:]]
+    assert len(calls) == 3  # release of 1, the failed ramp, release of 2.5
+    after_first = controls[controls.index("moment") + 1:]
+    assert after_first[0] == "rotation" and after_first[-1] == "moment"
+    a, b = states[-1], uninterrupted[-1]
+    assert a.load == b.load == 2.5
+    np.testing.assert_allclose(a.applied_moment_Nm, [-2.5, 0.0, 0.0], atol=1e-8)
+    np.testing.assert_allclose(a.level_rotation_deg["L4-L5"], b.level_rotation_deg["L4-L5"],
+                               rtol=0, atol=1e-6)
 
 
 def test_load_state_refuses_another_model(comm, mpi_tmp_path):
