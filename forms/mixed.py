@@ -51,6 +51,55 @@ JIT_TIMEOUT_S = 600
 
 ELEMENTS = ("Q1P0", "P2P1")
 
+#: C flags of the form kernels, unless the caller's jit_options or dolfinx's own options files
+#: set ``cffi_extra_compile_args`` (dolfinx's default is -O2 -g0). On the L4-S1 tangent (14400
+#: hexahedra, one core of this Xeon) an assembly took 0.44-0.49 s with dolfinx's flags, 0.41-0.45 s
+#: with these and 0.33-0.36 s with -march=native added (a trivial form on the same space, 0.14 s,
+#: is the floor of the insertion); results equal to round-off.
+KERNEL_COMPILE_ARGS = ("-O3", "-g0", "-fno-math-errno", "-fno-trapping-math", "-ffp-contract=fast")
+
+
+def kernel_compile_args() -> list[str]:
+    """The form kernels' C flags: :data:`KERNEL_COMPILE_ARGS`, tuned to this CPU on x86-64.
+
+    ``-march=native`` comes with a define naming this CPU's model and instruction sets, which
+    enters dolfinx's cache key: a cache shared by machines of different CPUs (a home directory
+    on a cluster) then holds one module per CPU instead of handing one the other's
+    instructions.
+    """
+    import hashlib
+    import platform
+
+    args = list(KERNEL_COMPILE_ARGS)
+    if platform.machine().lower() in ("x86_64", "amd64"):
+        try:
+            with open("/proc/cpuinfo") as f:
+                info = [ln for ln in f if ln.startswith(("model name", "flags"))][:2]
+        except OSError:
+            info = [platform.processor()]
+        token = hashlib.sha256("".join(info).encode()).hexdigest()[:12]
+        args += ["-march=native", f"-DSPINEFEM_CPU_{token}"]
+    return args
+
+
+def _default_jit_options(jit_options: dict | None) -> dict:
+    """Return the dolfinx JIT options: ``jit_options`` over the timeout and kernel flags.
+
+    The kernel flags only where neither ``jit_options`` nor dolfinx's options files (its
+    ``dolfinx_jit_options.json``) choose compiler flags.
+    """
+    opts = {"timeout": JIT_TIMEOUT_S}
+    try:
+        from dolfinx.jit import DOLFINX_DEFAULT_JIT_OPTIONS, get_options
+
+        chosen = get_options()["cffi_extra_compile_args"] != \
+            DOLFINX_DEFAULT_JIT_OPTIONS["cffi_extra_compile_args"][0]
+    except (ImportError, KeyError):  # another dolfinx: its own flags
+        chosen = True
+    if not chosen:
+        opts["cffi_extra_compile_args"] = kernel_compile_args()
+    return {**opts, **(jit_options or {})}
+
 
 class CompiledForms(NamedTuple):
     """The JIT-compiled total potential (scalar), residual (vector) and tangent (matrix)."""
@@ -152,8 +201,9 @@ class MixedFormulation:
         element: ``"Q1P0"`` or ``"P2P1"``.
         quadrature_degree: quadrature degree of every integral (2 for Q1 hexahedra).
         jit_options: dolfinx JIT options (e.g. ``{"cache_dir": ...}``) used by :meth:`compile`
-            (``timeout`` defaults to :data:`JIT_TIMEOUT_S`)
-            and the diagnostics.
+            (``timeout`` defaults to :data:`JIT_TIMEOUT_S`, ``cffi_extra_compile_args`` to
+            :func:`kernel_compile_args` unless dolfinx's options files set them) and the
+            diagnostics.
 
     Attributes: ``W``, ``w`` (current state), ``u``, ``p`` (UFL parts of w), ``F`` (UFL
     deformation gradient, a ufl.variable), ``swelling`` (Constant dT, degC), ``energy``,
@@ -188,8 +238,8 @@ class MixedFormulation:
         self.materials = materials
         self.element = element
         # wait up to 10 min for another process compiling the same form (dolfinx's default,
-        # 10 s, fails when several runs or test sessions compile at once)
-        self.jit_options = {"timeout": JIT_TIMEOUT_S, **(jit_options or {})}
+        # 10 s, fails when several runs or test sessions compile at once); faster kernels
+        self.jit_options = _default_jit_options(jit_options)
         self.quadrature_degree = quadrature_degree
         cell = mesh.topology.cell_name()
         udeg, pdeg, pdisc = (1, 0, True) if element == "Q1P0" else (2, 1, False)
