@@ -26,6 +26,7 @@ the peak of the process up to the end of that case).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -361,12 +362,14 @@ def _child_env(cache_dir: str | None) -> dict[str, str]:
 
 
 def _launch_point(refine: int, ranks: int, config_path: str | None, cache_dir: str | None,
-                  workdir: Path) -> dict[str, Any]:
+                  workdir: Path, out_of_core: bool = False) -> dict[str, Any]:
     out = workdir / f"point-r{refine}-n{ranks}.json"
     cmd = [sys.executable, "-m", "spinefem.bench", "point", "--refine", str(refine),
            "--json", str(out)]
     if config_path:
         cmd += ["--config", str(config_path)]
+    if out_of_core:
+        cmd += ["--out-of-core"]
     if ranks > 1:
         mpirun = Path(sys.executable).with_name("mpirun")
         cmd = [str(mpirun) if mpirun.exists() else "mpirun", "-n", str(ranks), *cmd]
@@ -379,14 +382,22 @@ def _launch_point(refine: int, ranks: int, config_path: str | None, cache_dir: s
     return json.loads(out.read_text())
 
 
+#: B3 points from this refinement on keep their LU factors on disk (``solver.out_of_core``):
+#: refine 3 (about 0.8 million dofs) does not fit 24 GiB in core, on 1 or 2 ranks
+OUT_OF_CORE_FROM = 3
+
+
 def bench_b3(config_path: str | None, refines: Sequence[int] = (1, 2, 3),
              ranks: Sequence[int] = (1, 2), comm: MPI.Comm = MPI.COMM_WORLD,
-             cold_cache: bool = True) -> dict[str, Any]:
+             cold_cache: bool = True,
+             out_of_core_from: int | None = OUT_OF_CORE_FROM) -> dict[str, Any]:
     """B3: one process (group) per (refine, ranks) point, launched from rank 0 (collective).
 
     With ``cold_cache`` the first point compiles the forms into an empty cache (cold) and the
-    others find them there; without it every point uses the user's cache. The other ranks of
-    ``comm`` sleep meanwhile (a non-blocking barrier, no busy wait).
+    others find them there; without it every point uses the user's cache. Points with a
+    refinement of at least ``out_of_core_from`` (None: none) run with ``solver.out_of_core``
+    (MUMPS factors in ``$MUMPS_OOC_TMPDIR``, default /tmp). The other ranks of ``comm`` sleep
+    meanwhile (a non-blocking barrier, no busy wait).
     """
     result: dict[str, Any] | None = None
     if comm.rank == 0:
@@ -395,7 +406,9 @@ def bench_b3(config_path: str | None, refines: Sequence[int] = (1, 2, 3),
             cache = str(Path(tmp) / "cache") if cold_cache else None
             for r in refines:
                 for n in ranks:
-                    points.append(_launch_point(int(r), int(n), config_path, cache, Path(tmp)))
+                    ooc = out_of_core_from is not None and r >= out_of_core_from
+                    points.append(_launch_point(int(r), int(n), config_path, cache, Path(tmp),
+                                                out_of_core=ooc))
         compile_cold = points[0].get("compile_s") if points and cold_cache else None
         compile_cached = [p["compile_s"] for p in points[1:] if "compile_s" in p]
         fits = {}
@@ -468,13 +481,15 @@ def run_bench(config: Any, cases: Sequence[str] = CASES, config_path: str | None
               refines: Sequence[int] = (1, 2, 3), b3_ranks: Sequence[int] = (1, 2),
               refine: int | None = None, comm: MPI.Comm = MPI.COMM_WORLD, cold_cache: bool = True,
               progress: Callable[[str], None] | None = None,
-              out: Path | None = None, mirror: bool = True) -> dict[str, Any]:
+              out: Path | None = None, mirror: bool = True,
+              out_of_core_from: int | None = OUT_OF_CORE_FROM) -> dict[str, Any]:
     """Run the benchmark cases (collective); the result dict of :data:`CASE_KEYS` records.
 
     ``config`` is the loaded configuration (``config_path`` its file, for the B3 processes);
     ``refine`` overrides the configuration's refinement in B1 and B2; with ``out``, B2 writes
     its directions to ``out/B2/cases/`` as they converge; ``mirror`` False solves both sides of
-    every left/right pair in B2.
+    every left/right pair in B2; B3 points from refinement ``out_of_core_from`` on (None:
+    none) keep their LU factors on disk.
     """
     from spinefem.outputs import provenance
 
@@ -491,7 +506,7 @@ def run_bench(config: Any, cases: Sequence[str] = CASES, config_path: str | None
                                      out=None if out is None else Path(out) / "B2")
         elif case == "B3":
             results["B3"] = bench_b3(config_path, refines=refines, ranks=b3_ranks, comm=comm,
-                                     cold_cache=cold_cache)
+                                     cold_cache=cold_cache, out_of_core_from=out_of_core_from)
     results["load_average_end"] = list(os.getloadavg())
     results["wall_s"] = time.perf_counter() - start
     results["targets"] = _target_rows(results)
@@ -551,7 +566,8 @@ def format_report(results: dict[str, Any]) -> str:
                          f"{p['time_per_iteration_s']:.3f} s/it, LU "
                          f"{p['lu_numeric_per_factorisation_s']:.3f} s, assembly "
                          f"{p['assembly_per_iteration_s']:.3f} s/it, peak "
-                         f"{p['peak_memory_MiB']:.0f} MiB, compile {p['compile_s']:.2f} s")
+                         f"{p['peak_memory_MiB']:.0f} MiB, compile {p['compile_s']:.2f} s"
+                         + (", LU factors out of core" if p.get("out_of_core") else ""))
         for n, b in b3["exponent_by_ranks"].items():
             lines.append(f"  exponent of time per iteration vs dofs ({n} rk): {_fmt(b, '.2f')}")
     lines.append("targets:")
@@ -575,9 +591,16 @@ def _main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--refine", type=int, required=True)
     parser.add_argument("--config", default=None)
     parser.add_argument("--json", required=True)
+    parser.add_argument("--out-of-core", action="store_true",
+                        help="solver.out_of_core = true over the configuration")
     args = parser.parse_args(argv)
     PETSc.Log.begin()
-    rec = bench_point(load_config(args.config), args.refine, MPI.COMM_WORLD)
+    config = load_config(args.config)
+    if args.out_of_core:
+        config = dataclasses.replace(
+            config, solver=dataclasses.replace(config.solver, out_of_core=True))
+    rec = bench_point(config, args.refine, MPI.COMM_WORLD)
+    rec["out_of_core"] = bool(config.solver.out_of_core)
     if MPI.COMM_WORLD.rank == 0:
         Path(args.json).write_text(json.dumps(rec, indent=1))
     return 0

@@ -19,6 +19,7 @@ from spinefem.bench import (
     PHASES,
     TARGETS,
     bench_b2,
+    bench_b3,
     fit_exponent,
     format_report,
     run_bench,
@@ -115,6 +116,25 @@ def test_b3_point_and_targets(results):
     assert "B3 refine 1" in text and "exponent" in text
     assert text.count("meets") + text.count("MISSES") == len(results["targets"])
     json.dumps(results)  # the result file is plain JSON
+
+
+def test_b3_point_out_of_core(monkeypatch, mpi_tmp_path):
+    """A point from --out-of-core-from on keeps its factors in $MUMPS_OOC_TMPDIR, then deletes
+    them; the record and the table say so."""
+    ooc = mpi_tmp_path / "ooc"
+    if MPI.COMM_WORLD.rank == 0:
+        ooc.mkdir()
+    MPI.COMM_WORLD.barrier()
+    monkeypatch.setenv("MUMPS_OOC_TMPDIR", str(ooc))
+    b3 = bench_b3(COARSE, refines=[1], ranks=[1], cold_cache=False, out_of_core_from=1)
+    (point,) = b3["points"]
+    assert "error" not in point, point.get("error")
+    assert point["out_of_core"] is True
+    assert list(ooc.iterdir()) == []  # the factor files went with the solver
+    text = format_report({"load_average_start": [0.0], "load_average_end": [0.0], "B3": b3})
+    assert "out of core" in text
+    assert bench_b3(COARSE, refines=[1], ranks=[1], cold_cache=False,
+                    out_of_core_from=2)["points"][0]["out_of_core"] is False
 
 
 def test_b2_record(b2, comm):

@@ -7,7 +7,9 @@ solved and the other reflected once the model is checked mirror-symmetric (--no-
 B3: the B1 disc at each --refines value flexed by
 0.5 deg in one rotation-controlled increment, each point its own process on 1 and on 2 ranks
 (dofs, time per Newton iteration, LU time, peak memory, the exponent of time per iteration
-against dofs; the first point compiles the forms cold, the others from the cache). Every case
+against dofs; the first point compiles the forms cold, the others from the cache; points from
+refine 3 on keep their LU factors on disk, --out-of-core-from; refine 3 takes about 23 min on 2
+ranks and RANK1_TIME on 1). Every case
 reports dofs, increments, Newton iterations, the time in mesh generation, form compilation,
 assembly, factorisation, solve and the rest, peak memory and the overhead factor
 wall / (assembly + factorisation + solve), and the speed targets met or missed.
@@ -32,6 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="B3: comma-separated mesh refinements (default 1,2,3)")
     parser.add_argument("--b3-ranks", default="1,2",
                         help="B3: comma-separated rank counts of each point (default 1,2)")
+    parser.add_argument("--out-of-core-from", type=int, default=None, metavar="N",
+                        help="B3: points of refinement N or more keep their MUMPS LU factors "
+                        "on disk, in $MUMPS_OOC_TMPDIR (default /tmp; refine 3 needs about "
+                        "17 GB there); 0: none (default 3: refine 3 does not fit 24 GiB in "
+                        "core)")
     parser.add_argument("--refine", type=int, default=None,
                         help="B1 and B2: mesh refinement (default: the configuration's)")
     parser.add_argument("--no-mirror", action="store_true",
@@ -72,12 +79,17 @@ def run(args: argparse.Namespace) -> int:
     cases = parse_cases(args.case)
     refines = _ints(args.refines, "--refines", 1, 8)
     ranks = _ints(args.b3_ranks, "--b3-ranks", 1, 64)
+    from spinefem.bench import OUT_OF_CORE_FROM
+
+    ooc = OUT_OF_CORE_FROM if args.out_of_core_from is None else args.out_of_core_from
+    if ooc < 0:
+        raise InputError(f"--out-of-core-from {ooc} must be >= 0 (0: no point out of core)")
     config = load_config(args.config)
     comm = MPI.COMM_WORLD
     path = prepare_output_dir(args.out, force=args.force, comm=comm)
     results = run_bench(config, cases, config_path=args.config, refines=refines,
                         b3_ranks=ranks, refine=args.refine, comm=comm, out=path,
-                        mirror=not args.no_mirror)
+                        mirror=not args.no_mirror, out_of_core_from=ooc or None)
     if comm.rank == 0:
         text = format_report(results)
         atomic_write_json(path / "bench.json", results)
