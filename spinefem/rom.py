@@ -3,7 +3,7 @@
 Neutral zone of an elastic model (no hysteresis): the rotation at which the elastic zone of the
 curve, extended linearly, reaches zero moment (the bilinear definition of Smit et al. 1997,
 Clin Biomech 12:39). The elastic zone is taken as the converged points with moment >= 50 % of
-the peak; a linear least-squares fit M = k (phi - nz) gives nz >= 0. The flexion-extension
+the peak (to a relative 1e-9, so that a mark at half the peak always counts); a linear least-squares fit M = k (phi - nz) gives nz >= 0. The flexion-extension
 neutral zone is the sum of the flexion and extension values (as experiments report it), and
 similarly for both sides of lateral bending and of axial rotation.
 """
@@ -72,7 +72,8 @@ def neutral_zone(moments: Sequence[float], rotations: Sequence[float]) -> float:
     r = np.asarray(rotations, float)
     if m.size < 2:
         return float("nan")
-    mask = m >= 0.5 * m.max()
+    # a point at exactly half the peak (a ramp's mark) counts whatever its round-off
+    mask = m >= 0.5 * m.max() * (1.0 - 1e-9)
     if mask.sum() < 2:
         mask = np.argsort(m)[-2:]
     k, c = np.polyfit(r[mask], m[mask], 1)

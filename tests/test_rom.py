@@ -18,6 +18,16 @@ def test_neutral_zone_of_a_bilinear_curve():
     assert abs(neutral_zone(m, phi) - 2.0) < 1e-9
 
 
+def test_neutral_zone_keeps_a_mark_at_half_the_peak_whatever_its_round_off():
+    # the marks of a 10 N*m ramp, converged to round-off: 5 N*m at exactly half the peak or a
+    # hair below it must give the same fit (it gave 1.11 or 1.54 deg on the B2 extension)
+    phi = [0.21, 0.54, 0.64, 1.57, 2.96, 4.01, 4.83]
+    for m5, m10 in [(5.0, 10.0), (5.0 - 1e-12, 10.0 + 1e-12)]:
+        m = [0.33, 0.84, 1.0, 2.5, m5, 7.5, m10]
+        k, c = np.polyfit(phi[4:], m[4:], 1)
+        assert neutral_zone(m, phi) == pytest.approx(-c / k, rel=1e-9)
+
+
 def test_rotation_at_interpolates_from_zero():
     assert rotation_at([1.0, 2.0], [2.0, 3.0], 0.5) == 1.0
     assert np.isnan(rotation_at([1.0, 2.0], [2.0, 3.0], 3.0))
