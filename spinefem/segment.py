@@ -695,6 +695,7 @@ class Segment:
             theta_origin = float(resume["theta_origin"])
             step = float(resume["step_rad"])
             done = float(resume["moment_Nm"])
+
         def moment_ramp(source: float, target: float) -> Any:
             """Pure moment about the axis ramped from the mark ``source`` to ``target`` (N*m).
 
