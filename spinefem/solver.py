@@ -75,11 +75,6 @@ from spinefem.parameters import param
 
 logger = logging.getLogger(__name__)
 
-#: Called (no arguments) before every residual evaluation of every solver of this process, a
-#: few times per second in a ramp: :func:`spinefem.study.run_cases` puts the dealer of a dynamic
-#: schedule here, which answers other groups' requests for cases while its own group computes.
-BETWEEN_EVALUATIONS: list[Callable[[], None]] = []
-
 _LINE_SEARCHES = ("bt", "basic", "l2", "cp", "secant")
 _PREDICTORS = ("secant", "tangent")
 _TIMERS = ("spinefem: compile forms", "spinefem: assemble residual", "spinefem: assemble tangent",
@@ -325,8 +320,6 @@ class NewtonSolver:
 
     # ------------------------------------------------------------------ SNES callbacks
     def _function(self, snes, z, r) -> None:
-        for hook in BETWEEN_EVALUATIONS:
-            hook()
         self.coupling.residual(z, r)
 
     def _jacobian(self, snes, z, J, P) -> None:

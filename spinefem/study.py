@@ -4,13 +4,10 @@ A study of several load cases (the six directions of a range-of-motion sweep, th
 step-wise protocol, the evaluations of a calibration) splits ``MPI.COMM_WORLD`` into groups; each
 group builds its own model on its sub-communicator and runs its share of the cases. On the two
 shared cores of a workstation that means two cases at once, each on one rank (two ranks on one
-model run no faster there); on a cluster, groups of several ranks each. By default cases are
-dealt out round-robin in a fixed order, so the assignment, and therefore every number, is
-independent of timing; every case runs on a group of the same size whatever the world size, so
-results on 1 and on 2 ranks agree. A study whose cases do not depend on what its group ran
-before (each range-of-motion direction starts from the group's swollen neutral state) may ask
-for the ``"dynamic"`` schedule instead: a group that finishes early takes the next case, so
-cases of unequal cost share the ranks evenly.
+model run no faster there); on a cluster, groups of several ranks each. Cases are dealt out
+round-robin in a fixed order, so the assignment, and therefore every number, is independent of
+timing; every case runs on a group of the same size whatever the world size, so results on 1 and
+on 2 ranks agree.
 """
 
 from __future__ import annotations
@@ -26,49 +23,34 @@ __all__ = ["check_resume_params", "config_sha256", "continue_from_mark", "load_m
            "on_root", "remove_states", "remove_temporaries", "run_cases", "save_mark_state"]
 
 
-SCHEDULES = ("round_robin", "dynamic")
-
-
 def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
-              ranks_per_case: int = 1, comm: MPI.Comm = MPI.COMM_WORLD,
-              schedule: str = "round_robin") -> list[Any]:
+              ranks_per_case: int = 1, comm: MPI.Comm = MPI.COMM_WORLD) -> list[Any]:
     """Run ``work(case, subcomm)`` for every case on groups of ``ranks_per_case`` ranks.
 
     Returns, on every rank, the list of results in the order of ``cases`` (each result as
     returned by rank 0 of the group that ran it; it must be picklable). Collective on ``comm``.
     A :class:`spinefem.errors.SpinefemError` raised by any case is re-raised on every rank after
     all groups finished their other cases, so no rank is left waiting.
-
-    ``schedule``: ``"round_robin"`` gives group g the cases g, g + groups, ... (independent of
-    timing); ``"dynamic"`` starts the same way and then gives the next case to the group that
-    asks first. The dealer is rank 0 of ``comm``: it answers requests before every residual
-    evaluation of its own solvers (:data:`spinefem.solver.BETWEEN_EVALUATIONS`) and between its
-    cases, so a request waits for at most one residual evaluation (or for a stretch of its
-    group's work without a solver).
     """
     if ranks_per_case < 1 or comm.size % ranks_per_case:
         raise InputError(f"ranks per case = {ranks_per_case} must divide the number of ranks "
                          f"({comm.size})")
-    if schedule not in SCHEDULES:
-        raise InputError(f"schedule {schedule!r} is not one of {', '.join(SCHEDULES)}")
     groups = comm.size // ranks_per_case
     color = comm.rank // ranks_per_case
     # The group communicator is not freed here: models the caller caches across cases (and
     # their PETSc/MUMPS objects) may outlive this call, and freeing their communicator under
     # them makes MUMPS fail (error -3) when they are used or destroyed.
     sub = comm.Split(color, comm.rank)
-    if schedule == "dynamic" and groups > 1 and len(cases) > groups:
-        mine, error = _run_dynamic(cases, work, comm, sub, color, groups)
-    else:
-        mine, error = {}, None
-        for index in range(color, len(cases), groups):
-            try:
-                result = work(cases[index], sub)
-            except Exception as exc:  # agreed on below, then re-raised on every rank
-                error = exc
-                break
-            if sub.rank == 0:
-                mine[index] = result
+    mine: dict[int, Any] = {}
+    error: BaseException | None = None
+    for index in range(color, len(cases), groups):
+        try:
+            result = work(cases[index], sub)
+        except Exception as exc:  # agreed on below, then re-raised on every rank
+            error = exc
+            break
+        if sub.rank == 0:
+            mine[index] = result
     gathered = comm.allgather(mine)
     errors = comm.allgather(None if error is None else (type(error).__name__, error))
     for item in errors:
@@ -78,86 +60,6 @@ def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
     for part in gathered:
         out.update(part)
     return [out[i] for i in range(len(cases))]
-
-
-_REQUEST, _REPLY = 1, 2
-
-
-def _run_dynamic(cases: Sequence[Any], work: Callable[[Any, MPI.Comm], Any], comm: MPI.Comm,
-                 sub: MPI.Comm, color: int, groups: int
-                 ) -> tuple[dict[int, Any], BaseException | None]:
-    """The dynamic schedule of :func:`run_cases`: this rank's results and error.
-
-    Group g starts with case g; then the root of a group asks rank 0 of ``comm`` (the dealer,
-    root of group 0) for the next index and broadcasts it to its group; -1 means none is left.
-    A group that fails tells the dealer it asks no more; the dealer answers every group's last
-    request before it returns.
-    """
-    from spinefem import solver
-
-    talk = comm.Dup()  # the requests never meet the callers' messages
-    dealer = comm.rank == 0
-    state = {"next": groups, "closed": 0, "stop": False}
-
-    def deal() -> int:
-        if state["stop"] or state["next"] >= len(cases):
-            return -1
-        state["next"] += 1
-        return state["next"] - 1
-
-    def serve(block: bool = False) -> None:
-        """Answer the requests waiting (``block``: wait for one)."""
-        status = MPI.Status()
-        while block or talk.iprobe(source=MPI.ANY_SOURCE, tag=_REQUEST, status=status):
-            msg = talk.recv(source=MPI.ANY_SOURCE, tag=_REQUEST, status=status)
-            block = False
-            if msg == "closed":
-                state["closed"] += 1
-                continue
-            index = deal()
-            if index < 0:
-                state["closed"] += 1
-            talk.send(index, dest=status.Get_source(), tag=_REPLY)
-
-    def next_index() -> int:
-        index = None
-        if sub.rank == 0:
-            if dealer:
-                serve()  # those who asked first go first
-                index = deal()
-            else:
-                talk.send("next", dest=0, tag=_REQUEST)
-                index = talk.recv(source=0, tag=_REPLY)
-        return sub.bcast(index, root=0)
-
-    mine: dict[int, Any] = {}
-    error: BaseException | None = None
-    if dealer:
-        solver.BETWEEN_EVALUATIONS.append(serve)
-    try:
-        index = color
-        while index >= 0:
-            try:
-                result = work(cases[index], sub)
-            except Exception as exc:  # agreed on by run_cases, then re-raised on every rank
-                error = exc
-                break
-            if sub.rank == 0:
-                mine[index] = result
-            index = next_index()
-    finally:
-        if dealer:
-            solver.BETWEEN_EVALUATIONS.remove(serve)
-    if error is not None and sub.rank == 0:
-        if dealer:
-            state["stop"] = True  # the others get no more cases
-        else:
-            talk.send("closed", dest=0, tag=_REQUEST)
-    if dealer:
-        while state["closed"] < groups - 1:
-            serve(block=True)
-    talk.Free()
-    return mine, error
 
 
 def on_root[T](comm: MPI.Comm, work: Callable[[], T]) -> T:
