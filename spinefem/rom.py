@@ -3,8 +3,9 @@
 Neutral zone of an elastic model (no hysteresis): the rotation at which the elastic zone of the
 curve, extended linearly, reaches zero moment (the bilinear definition of Smit et al. 1997,
 Clin Biomech 12:39). The elastic zone is taken as the converged points with moment >= 50 % of
-the peak (to a relative 1e-9, so that a mark at half the peak always counts); a linear least-squares fit M = k (phi - nz) gives nz >= 0. The flexion-extension
-neutral zone is the sum of the flexion and extension values (as experiments report it), and
+the peak (to a relative 1e-9, so that a mark at half the peak always counts); a linear
+least-squares fit M = k (phi - nz) gives nz >= 0. The flexion-extension neutral zone is the sum
+of the flexion and extension values (as experiments report it), and
 similarly for both sides of lateral bending and of axial rotation.
 """
 

@@ -4,15 +4,14 @@ B1: the L4-L5 disc alone, swollen, flexed to 7.5 N*m by Segment.moment and by Se
 to the same rotation. B2: the intact L4-S1 sweep, six directions to 10 N*m, the directions
 running at the same time on the ranks; as in spinefem rom, one side of each left/right pair is
 solved and the other reflected once the model is checked mirror-symmetric (--no-mirror: all six).
-B3: the B1 disc at each --refines value flexed by
-0.5 deg in one rotation-controlled increment, each point its own process on 1 and on 2 ranks
-(dofs, time per Newton iteration, LU time, peak memory, the exponent of time per iteration
-against dofs; the first point compiles the forms cold, the others from the cache; points from
-refine 3 on keep their LU factors on disk, --out-of-core-from; refine 3 takes about 23 min on 2
-ranks and RANK1_TIME on 1). Every case
-reports dofs, increments, Newton iterations, the time in mesh generation, form compilation,
-assembly, factorisation, solve and the rest, peak memory and the overhead factor
-wall / (assembly + factorisation + solve), and the speed targets met or missed.
+B3: the B1 disc at each --refines value flexed by 0.5 deg in one rotation-controlled increment,
+each point its own process on 1 and on 2 ranks (dofs, time per Newton iteration, LU time, peak
+memory, the exponent of time per iteration against dofs; the first point compiles the forms
+cold, the others from the cache). Points from refine 3 on keep their LU factors on disk
+(--out-of-core-from): refine 3 takes about 21 min on 1 rank and 23 min on 2, the whole default
+run about 50 min. Every case reports dofs, increments, Newton iterations, the time in mesh
+generation, form compilation, assembly, factorisation, solve and the rest, peak memory and the
+overhead factor wall / (assembly + factorisation + solve), and the speed targets met or missed.
 
 Writes DIR/bench.json (every figure, per-rank phases, provenance), DIR/bench.txt (the printed
 table) and DIR/B2/cases/*.json (each B2 direction as it completes).
