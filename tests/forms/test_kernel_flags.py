@@ -11,6 +11,7 @@ from petsc4py import PETSc
 import dolfinx.fem.petsc
 import dolfinx.jit
 import numpy as np
+import pytest
 from conftest import halves, hex_cube, random_state
 
 from spinefem.forms import Annulus, Nucleus
@@ -33,6 +34,8 @@ def formulation(**kw) -> MixedFormulation:
 
 
 def test_kernel_flags_are_the_default_and_name_the_cpu_with_march_native():
+    if dolfinx.jit.get_options()["cffi_extra_compile_args"] != DOLFINX_FLAGS:
+        pytest.skip("this user's dolfinx_jit_options.json chooses the compiler flags")
     args = kernel_compile_args()
     assert args[:len(KERNEL_COMPILE_ARGS)] == list(KERNEL_COMPILE_ARGS)
     assert args == kernel_compile_args()  # the same cache key in every process
