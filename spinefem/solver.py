@@ -507,8 +507,9 @@ class NewtonSolver:
                 else:
                     dlam = step
                 continue
-            self._info("increment lambda=%.5g (d=%.3g) failed (%s after %d iterations); "
-                       "cutting back", lam_try, step, reason, its)
+            self._info("increment lambda=%.5g (d=%.3g) failed (%s after %d iterations, |r| %s); "
+                       "cutting back", lam_try, step, reason, its,
+                       " ".join(f"{n:.2e}" for n in self._norms))
             apply_load(self.load_factor)
             c.refresh_constraints()
             self.restore()
