@@ -640,6 +640,20 @@ class Segment:
             if callback is not None:
                 callback(state)
 
+        def about_axis(moment_Nm: float) -> np.ndarray:
+            """The spatial moment (N*mm) of ``moment_Nm`` about the direction's axis."""
+            M = np.zeros(3)
+            M[index] = sign * 1000.0 * moment_Nm
+            return M
+
+        def moment_load(M0: np.ndarray, M1: np.ndarray) -> Callable[[float], None]:
+            """The load path lam -> spatial moment M0 + lam (M1 - M0), every rotation dof loaded."""
+            def apply(lam: float) -> None:
+                M = M0 + lam * (M1 - M0)
+                for i in range(3):
+                    body.load(3 + i, float(M[i]))
+            return apply
+
         def release(target: float, predictor: Any = None) -> Any:
             """Ramp the spatial moment from the current reaction to ``target`` (N*m).
 
@@ -648,15 +662,8 @@ class Segment:
             ``predictor``: the change of z expected over the whole release (the first
             increment's secant predictor).
             """
-            M0 = self.coupling.reactions()[self.loaded_body][1].copy()
-            M1 = np.zeros(3)
-            M1[index] = sign * 1000.0 * target
-
-            def apply(lam: float) -> None:
-                M = M0 + lam * (M1 - M0)
-                for i in range(3):
-                    body.load(3 + i, float(M[i]))
-
+            apply = moment_load(self.coupling.reactions()[self.loaded_body][1].copy(),
+                                about_axis(target))
             if predictor is not None and not closer_to_equilibrium(predictor, lambda: apply(1.0)):
                 predictor = None
             apply(0.0)
@@ -703,13 +710,7 @@ class Segment:
             (a cut-back's converged increments are kept as states). Raises ConvergenceError with
             the state of the last converged increment kept.
             """
-            M0, M1 = np.zeros(3), np.zeros(3)
-            M0[index], M1[index] = sign * 1000.0 * source, sign * 1000.0 * target
-
-            def apply(lam: float) -> None:
-                M = M0 + lam * (M1 - M0)
-                for i in range(3):
-                    body.load(3 + i, float(M[i]))
+            apply = moment_load(about_axis(source), about_axis(target))
 
             def between(rec) -> None:
                 if rec.load_factor < 1.0 - 1e-12:
