@@ -721,6 +721,13 @@ class Segment:
                                      initial_increment=1.0, max_increment=1.0, callback=between)
             return recs[-1]
 
+        def reached(rec, target: float) -> None:
+            """The mark ``target`` is reached at ``rec``: what a resume needs, then the state."""
+            self.progress = {"direction": direction, "moment_Nm": target,
+                             "mark_index": targets.index(target),
+                             "step_rad": float(step), "theta_origin": theta_origin}
+            keep(rec, target)
+
         self.progress = {}
         with self.timer(direction):
             for target in targets:
@@ -740,10 +747,7 @@ class Segment:
                         self._free_rotations_except(k)
                         solver.restore()
                     else:
-                        self.progress = {"direction": direction, "moment_Nm": target,
-                                         "mark_index": targets.index(target),
-                                         "step_rad": float(step), "theta_origin": theta_origin}
-                        keep(rec, target)
+                        reached(rec, target)
                         continue
                 else:
                     self._free_rotations_except(k)
@@ -835,10 +839,7 @@ class Segment:
                         if abs(m_new - target) <= tolerance * target:
                             break
                     rec = release(target)
-                self.progress = {"direction": direction, "moment_Nm": target,
-                                 "mark_index": targets.index(target),
-                                 "step_rad": float(step), "theta_origin": theta_origin}
-                keep(rec, target)
+                reached(rec, target)
         return states
 
     def rotation(self, direction: str, peak_deg: float, marks: Sequence[float] = (1.0,),
