@@ -3,7 +3,7 @@
 Units mm, N, MPa throughout. Knows nothing of spinefem except :class:`spinefem.errors.InputError`;
 it works on any tagged dolfinx mesh (tags are passed in as plain ``int -> object`` mappings).
 
-- :mod:`.kinematics`  invariants of F (pure UFL)
+- :mod:`.invariants`  invariants of F (pure UFL)
 - :mod:`.materials`   ``Annulus``, ``Nucleus``, ``BonyEndplate`` (frozen dataclasses, energies)
 - :mod:`.sectors`     DG0 a1/a2 fields from cell tags and the five-sector table
 - :mod:`.fibres`      Laplace radial coordinate, circumferential direction, fibre fields

@@ -21,7 +21,7 @@ import math
 import ufl
 
 from spinefem.forms._params import SEED, param, validate
-from spinefem.forms.kinematics import fibre_invariant, isochoric_I1, jacobian
+from spinefem.forms.invariants import fibre_invariant, isochoric_I1, jacobian
 
 AYTURK = "Ayturk et al. 2010 (J Biomech Eng 132:071001), via seed paper Eq. (1)"
 INF = math.inf

@@ -21,7 +21,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "Segment": "spinefem.segment", "State": "spinefem.segment",
     "ModelConfig": "spinefem.config", "load_config": "spinefem.config",
-    "RomStudy": "spinefem.rom", "run_cases": "spinefem.study",
+    "RomStudy": "spinefem.study.rom", "run_cases": "spinefem.study.runner",
     "InputError": "spinefem.errors", "ConvergenceError": "spinefem.errors",
 }
 

@@ -5,7 +5,7 @@
   ``Segment.rotation("flexion", D)`` to the rotation D that moment reached (variant
   ``rotation``, the control FEBio's anchor run used). One model on all the ranks.
 - **B2**: the intact L4-S1 range-of-motion sweep, six directions to 10 N*m in moment control, the
-  directions running at the same time on the ranks (:func:`spinefem.study.run_cases`).
+  directions running at the same time on the ranks (:func:`spinefem.study.runner.run_cases`).
 - **B3**: the B1 disc at each refinement, flexed by 0.5 deg in one rotation-controlled
   increment, on 1 and on 2
   ranks; every point is its own process (``python -m spinefem.bench point ...``, under
@@ -263,7 +263,7 @@ def bench_b2(config: Any, comm: MPI.Comm = MPI.COMM_WORLD, refine: int | None = 
     solved). With ``out``, each direction is written to ``out/cases/DIRECTION.json`` as it
     converges, so a run stopped early still shows its progress.
     """
-    from spinefem.rom import RomStudy
+    from spinefem.study.rom import RomStudy
 
     kw = {} if directions is None else {"directions": list(directions)}
     study = RomStudy(config, segment="L4-S1", stage="intact", moment_Nm=moment_Nm,
@@ -491,7 +491,7 @@ def run_bench(config: Any, cases: Sequence[str] = CASES, config_path: str | None
     every left/right pair in B2; B3 points from refinement ``out_of_core_from`` on (None:
     none) keep their LU factors on disk.
     """
-    from spinefem.outputs import provenance
+    from spinefem.io.outputs import provenance
 
     PETSc.Log.begin()
     start = time.perf_counter()

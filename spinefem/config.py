@@ -34,13 +34,13 @@ from pathlib import Path
 from typing import Any
 
 from spinefem.errors import InputError
-from spinefem.facets import FacetLaw
 from spinefem.forms.materials import Annulus, BonyEndplate, Nucleus
 from spinefem.geometry.anatomy import SegmentAnatomy
 from spinefem.geometry.grid import MeshDivisions
-from spinefem.ligaments import LigamentOptions
+from spinefem.mechanics.facets import FacetLaw
+from spinefem.mechanics.ligaments import LigamentOptions
+from spinefem.mechanics.solver import SolverParameters
 from spinefem.parameters import param
-from spinefem.solver import SolverParameters
 
 __all__ = [
     "FacetSprings",
@@ -89,7 +89,7 @@ class FacetSprings:
     """The five facet contact springs of one level (each side alike).
 
     Force F = k d^2/(2 dt) for 0 < d < dt and k (d - dt/2) beyond, d the penetration after the
-    initial gap has closed (:class:`spinefem.facets.FacetLaw`); k per spring label (N/mm).
+    initial gap has closed (:class:`spinefem.mechanics.facets.FacetLaw`); k per spring label (N/mm).
     """
 
     compression: float = param(200.0, "N/mm", _FACET_SOURCE, bounds=(0.0, 1e6))

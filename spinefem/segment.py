@@ -47,14 +47,14 @@ from mpi4py import MPI
 
 import numpy as np
 
-from spinefem import kinematics as kin
-from spinefem.bodies import FollowerForce, RigidBody
 from spinefem.config import ModelConfig, load_config
 from spinefem.errors import InputError
-from spinefem.facets import FacetJoint
-from spinefem.ligaments import Ligament
 from spinefem.logs import PhaseTimer
-from spinefem.protocols import (
+from spinefem.mechanics import kinematics as kin
+from spinefem.mechanics.bodies import FollowerForce, RigidBody
+from spinefem.mechanics.facets import FacetJoint
+from spinefem.mechanics.ligaments import Ligament
+from spinefem.names import (
     facets_in_stage,
     ligaments_in_stage,
     nucleus_in_stage,
@@ -125,7 +125,7 @@ class Segment:
         from spinefem.forms.fibres import compute_fibres
         from spinefem.forms.mixed import MixedFormulation
         from spinefem.geometry import Region, Surface, build_segment, decode, tag
-        from spinefem.solver import NewtonSolver
+        from spinefem.mechanics.solver import NewtonSolver
 
         self.config = config = config if config is not None else load_config()
         self.segment = segment
@@ -209,8 +209,8 @@ class Segment:
                                         self.bodies[LEVEL_BODIES[lv][1]], 0.0)
                           for lv in self.levels]
 
-        from spinefem.coupling import RigidCoupling
-        from spinefem.solver import SolverParameters
+        from spinefem.mechanics.coupling import RigidCoupling
+        from spinefem.mechanics.solver import SolverParameters
 
         with self.timer("compile"):
             self.coupling = RigidCoupling(

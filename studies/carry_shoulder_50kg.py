@@ -1,11 +1,11 @@
 """Canonical task of issue 8: 50 kg bag carried on the right shoulder.
 
-Load model and FE segment (spinefem.lifting): writes results/lifting/carry_shoulder_50kg/
+Load model and FE segment (spinefem.study.lifting): writes results/lifting/carry_shoulder_50kg/
 (summary.json, CSVs, posture.png, sectors.png). Run: mpirun -n 2 .venv/bin/python
 studies/carry_shoulder_50kg.py [--config FILE] [--out DIR] [--no-fe] [--force].
 """
 
-from spinefem.lifting import study_main
+from spinefem.study.lifting import study_main
 
 if __name__ == "__main__":
     study_main("carry_shoulder_50kg")

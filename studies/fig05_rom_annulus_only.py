@@ -13,7 +13,7 @@ from __future__ import annotations
 import sys
 
 import spinefem  # noqa: F401  (orders the FEniCSx stack)
-from spinefem.rom import study_main
+from spinefem.study.rom import study_main
 
 SEGMENT, STAGE = "L4-L5", "annulus_only"
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 
 import spinefem  # noqa: F401  (orders the FEniCSx stack)
-from spinefem.rom import study_main
+from spinefem.study.rom import study_main
 
 SEGMENT, STAGE = "L5-S1", "intact"
 

@@ -10,8 +10,8 @@ Run: mpirun -n 2 .venv/bin/python studies/fig08_bulging.py --out DIR [--config F
 import argparse
 
 from spinefem.config import load_config
-from spinefem.discmeasures import DiscResponseStudy
 from spinefem.logs import setup_logging
+from spinefem.study.disc_response import DiscResponseStudy
 
 
 def main() -> None:

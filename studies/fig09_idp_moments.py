@@ -10,8 +10,8 @@ Run: mpirun -n 2 .venv/bin/python studies/fig09_idp_moments.py --out DIR [--conf
 import argparse
 
 from spinefem.config import load_config
-from spinefem.discmeasures import DiscResponseStudy
 from spinefem.logs import setup_logging
+from spinefem.study.disc_response import DiscResponseStudy
 
 
 def main() -> None:

@@ -11,8 +11,8 @@ Run: mpirun -n 2 .venv/bin/python studies/fig10_stress_profile.py --out DIR [--c
 import argparse
 
 from spinefem.config import load_config
-from spinefem.discmeasures import CompressionStudy
 from spinefem.logs import setup_logging
+from spinefem.study.compression import CompressionStudy
 
 
 def main() -> None:

@@ -15,7 +15,7 @@ import sys
 import spinefem  # noqa: F401  (orders the FEniCSx stack)
 from spinefem.commands.ligaments import write_ligaments
 from spinefem.config import load_config
-from spinefem.outputs import prepare_output_dir
+from spinefem.io.outputs import prepare_output_dir
 
 
 def main(argv: list[str] | None = None) -> int:

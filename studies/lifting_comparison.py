@@ -19,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from spinefem.lifting import LEVELS, TissueLimits, run_task
-from spinefem.outputs import atomic_write_csv, atomic_write_text
-from spinefem.task import Task
+from spinefem.io.outputs import atomic_write_csv, atomic_write_text
+from spinefem.occupational.lifting import LEVELS, TissueLimits
+from spinefem.occupational.task import Task
+from spinefem.study.lifting import run_task
 
 log = logging.getLogger("lifting_comparison")
 

@@ -1,11 +1,12 @@
 """Canonical task of issue 8: 50 kg bag, stoop lift from the floor.
 
-Load model and FE segment (spinefem.lifting): writes results/lifting/stoop_50kg/ (summary.json,
+Load model and FE segment (spinefem.study.lifting): writes results/lifting/stoop_50kg/
+(summary.json,
 CSVs, posture.png, sectors.png). Run: mpirun -n 2 .venv/bin/python studies/lifting_stoop_50kg.py
 [--config FILE] [--out DIR] [--no-fe] [--force].
 """
 
-from spinefem.lifting import study_main
+from spinefem.study.lifting import study_main
 
 if __name__ == "__main__":
     study_main("stoop_50kg")

@@ -14,7 +14,7 @@ import sys
 
 import spinefem  # noqa: F401  (orders the FEniCSx stack)
 from spinefem.config import load_config
-from spinefem.report import build_report
+from spinefem.validation.report import build_report
 
 
 def main(argv: list[str] | None = None) -> int:

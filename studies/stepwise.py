@@ -13,8 +13,8 @@ import sys
 
 import spinefem  # noqa: F401  (orders the FEniCSx stack)
 from spinefem.config import load_config
-from spinefem.experiments import DIRECTIONS, STAGES, load_rom_csv
-from spinefem.stepwise import StepwiseStudy
+from spinefem.io.experiments import DIRECTIONS, STAGES, load_rom_csv
+from spinefem.study.stepwise import StepwiseStudy
 
 
 def main(argv: list[str] | None = None) -> int:

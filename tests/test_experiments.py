@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from spinefem.errors import InputError
-from spinefem.experiments import load_rom_csv, pressure_targets, shipped_rom
+from spinefem.io.experiments import load_rom_csv, pressure_targets, shipped_rom
 
 
 def test_shipped_intact_data_expands_sides():

@@ -8,7 +8,7 @@ import pytest
 
 from spinefem.config import ModelConfig
 from spinefem.errors import InputError
-from spinefem.outputs import atomic_write_csv, atomic_write_json, prepare_output_dir, provenance
+from spinefem.io.outputs import atomic_write_csv, atomic_write_json, prepare_output_dir, provenance
 
 
 def test_existing_results_are_not_overwritten(mpi_tmp_path, comm):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from spinefem.errors import InputError
-from spinefem.protocols import (
+from spinefem.names import (
     direction_axis,
     facets_in_stage,
     ligaments_in_stage,
@@ -49,7 +49,7 @@ def test_bad_names_are_input_errors(call):
 
 
 def test_swelling_dT_override_is_checked_against_the_config_range():
-    from spinefem.protocols import parse_swelling_dT
+    from spinefem.names import parse_swelling_dT
 
     assert parse_swelling_dT(None) is None
     assert parse_swelling_dT(0) == 0.0 and parse_swelling_dT(1.0) == 1.0

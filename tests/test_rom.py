@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from spinefem.rom import RomCurve, neutral_zone, rom_table, rotation_at, summary_rom
+from spinefem.study.rom import RomCurve, neutral_zone, rom_table, rotation_at, summary_rom
 
 
 def test_neutral_zone_of_a_bilinear_curve():
@@ -55,7 +55,7 @@ class _Interrupted(Exception):
 def test_resume_continues_an_interrupted_direction_from_its_last_mark(mpi_tmp_path, monkeypatch):
     """A direction stopped after its second mark resumes there and ends with the same numbers."""
     from spinefem.config import load_config
-    from spinefem.rom import RomStudy
+    from spinefem.study.rom import RomStudy
 
     cfg = load_config(Path(__file__).parent / "data" / "coarse.toml")
 

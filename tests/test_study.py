@@ -1,4 +1,4 @@
-"""spinefem.study helpers that every study's output handling relies on."""
+"""spinefem.study.runner helpers that every study's output handling relies on."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ def test_on_root_gives_rank_0s_result_or_error_to_every_rank():
     from mpi4py import MPI
 
     from spinefem.errors import InputError
-    from spinefem.study import on_root
+    from spinefem.study.runner import on_root
 
     comm = MPI.COMM_WORLD
     calls = []

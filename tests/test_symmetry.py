@@ -19,14 +19,14 @@ import pytest
 
 from spinefem.cli import main
 from spinefem.config import load_config
-from spinefem.rom import RomStudy
-from spinefem.segment import Segment
-from spinefem.symmetry import (
+from spinefem.mechanics.symmetry import (
     mirror_direction,
     mirror_name,
     mirror_state,
     model_is_mirror_symmetric,
 )
+from spinefem.segment import Segment
+from spinefem.study.rom import RomStudy
 
 ROOT = Path(__file__).resolve().parents[1]
 COARSE = str(ROOT / "tests" / "data" / "coarse.toml")
@@ -235,9 +235,9 @@ def test_resume_without_mirror_solves_the_derived_cases(sweeps, monkeypatch, con
 
 
 def test_an_asymmetric_model_solves_both_sides(config, monkeypatch, mpi_tmp_path):
-    import spinefem.symmetry
+    import spinefem.mechanics.symmetry
 
-    monkeypatch.setattr(spinefem.symmetry, "model_is_mirror_symmetric",
+    monkeypatch.setattr(spinefem.mechanics.symmetry, "model_is_mirror_symmetric",
                         lambda seg: (False, "made asymmetric by the test"))
     study = RomStudy(config, segment="L4-L5", stage="disc", moment_Nm=2.5,
                      directions=["lateral_bending_left", "lateral_bending_right"])

@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
 
     from spinefem.bench import format_report, run_bench
     from spinefem.config import load_config
-    from spinefem.outputs import atomic_write_json, atomic_write_text, prepare_output_dir
+    from spinefem.io.outputs import atomic_write_json, atomic_write_text, prepare_output_dir
 
     cases = parse_cases(args.case)
     refines = _ints(args.refines, "--refines", 1, 8)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import argparse
 
-from spinefem.protocols import SEGMENTS, STAGES
+from spinefem.names import SEGMENTS, STAGES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -58,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the compression study."""
     from spinefem.config import load_config
-    from spinefem.discmeasures import CompressionStudy
+    from spinefem.study.compression import CompressionStudy
 
     config = load_config(args.config)
     study = CompressionStudy(config, force_N=args.force_N, follower=args.follower,

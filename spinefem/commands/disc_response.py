@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import argparse
 
-from spinefem.experiments import DIRECTIONS
-from spinefem.protocols import SEGMENTS
+from spinefem.io.experiments import DIRECTIONS
+from spinefem.names import SEGMENTS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -54,8 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the disc-response study."""
     from spinefem.config import load_config
-    from spinefem.discmeasures import DiscResponseStudy
-    from spinefem.protocols import parse_directions
+    from spinefem.names import parse_directions
+    from spinefem.study.disc_response import DiscResponseStudy
 
     config = load_config(args.config)
     study = DiscResponseStudy(config, segment=args.segment,

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import argparse
 
-from spinefem.task import CANONICAL_TASKS, HOLDS, POSTURE_KINDS
+from spinefem.occupational.task import CANONICAL_TASKS, HOLDS, POSTURE_KINDS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,7 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def build_task(args: argparse.Namespace):
     """The task of the command line (file or canonical, then option overrides)."""
-    from spinefem.task import Task, load_task, task_from_options
+    from spinefem.occupational.task import Task, load_task, task_from_options
 
     base = (load_task(args.task) if args.task else
             Task.canonical(args.canonical) if args.canonical else None)
@@ -80,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
     import logging
 
     from spinefem.config import load_config
-    from spinefem.lifting import LiftingOptions, run_task
+    from spinefem.occupational.lifting import LiftingOptions
+    from spinefem.study.lifting import run_task
 
     task = build_task(args)
     options = (LiftingOptions() if args.axial_moment_cap_Nm is None

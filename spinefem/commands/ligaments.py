@@ -55,7 +55,7 @@ def ligament_curves(config: Any, levels: tuple[str, ...] = ("L4-L5", "L5-S1"),
     reference_length_mm, slack_length_mm, elongation_mm (array), force_N, stiffness_N_per_mm``.
     """
     from spinefem.geometry.landmarks import build_landmarks
-    from spinefem.ligaments import LIGAMENT_NAMES, Ligament
+    from spinefem.mechanics.ligaments import LIGAMENT_NAMES, Ligament
     from spinefem.segment import LEVEL_BODIES
 
     lm = build_landmarks(config.anatomy, tuple(levels))
@@ -100,7 +100,7 @@ def operating_points(directory: str | Path) -> list[dict[str, Any]]:
     elongation_mm, force_N``.
     """
     from spinefem.errors import InputError
-    from spinefem.protocols import primary_index
+    from spinefem.names import primary_index
 
     directory = Path(directory)
     cases = sorted(directory.glob("**/cases/*.json"))
@@ -142,7 +142,7 @@ def plot_ligaments(curves: list[dict[str, Any]], points: list[dict[str, Any]],
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from spinefem.ligaments import pintar1992_measurements
+    from spinefem.mechanics.ligaments import pintar1992_measurements
 
     measured = pintar1992_measurements()
 
@@ -198,7 +198,7 @@ def write_ligaments(config: Any, out: Path, levels: tuple[str, ...],
                     max_elongation_mm: float | None, points: int,
                     from_rom: list[str]) -> dict[str, Any]:
     """Compute and write the curves, operating points, figure and summary (rank 0 only)."""
-    from spinefem.outputs import atomic_write_csv, atomic_write_json, provenance
+    from spinefem.io.outputs import atomic_write_csv, atomic_write_json, provenance
 
     ops = [p for d in from_rom for p in operating_points(d) if p["level"] in levels]
     if max_elongation_mm is None:
@@ -247,7 +247,7 @@ def run(args: argparse.Namespace) -> int:
 
     from spinefem.config import load_config
     from spinefem.errors import InputError
-    from spinefem.outputs import prepare_output_dir
+    from spinefem.io.outputs import prepare_output_dir
 
     config = load_config(args.config)
     levels = tuple(lv.strip() for lv in args.levels.split(",") if lv.strip())

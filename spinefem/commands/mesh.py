@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from spinefem.geometry.builder import build_segment
     from spinefem.geometry.io import save_segment
     from spinefem.geometry.plot import plot_cross_section
-    from spinefem.outputs import atomic_write_json, prepare_output_dir, provenance
+    from spinefem.io.outputs import atomic_write_json, prepare_output_dir, provenance
 
     comm = MPI.COMM_WORLD
     cfg = load_config(args.config)

@@ -53,9 +53,9 @@ def run(args: argparse.Namespace) -> int:
     """Write the validation report."""
     from spinefem.config import load_config
     from spinefem.errors import InputError
-    from spinefem.experiments import load_rom_csv
-    from spinefem.protocols import parse_directions
-    from spinefem.report import build_report
+    from spinefem.io.experiments import load_rom_csv
+    from spinefem.names import parse_directions
+    from spinefem.validation.report import build_report
 
     config = load_config(args.config)
     directions = parse_directions(args.directions)

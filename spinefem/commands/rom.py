@@ -11,7 +11,7 @@ axial_rotation_left are solved; lateral_bending_right and axial_rotation_right a
 them by the reflection y -> -y (rotations and moments (x, y, z) -> (-x, y, -z), translations
 and forces -> (x, -y, z), left and right facets swapped), but only if the built model is
 verified mirror-symmetric (mesh, tags, fibres, coefficients, bodies, ligaments, facets; see
-spinefem.symmetry); otherwise both sides are solved. Of a pair, the side named first in
+spinefem.mechanics.symmetry); otherwise both sides are solved. Of a pair, the side named first in
 --directions is solved. Derived cases say "mirrored_from" and summary.json lists them under
 "mirrored". --no-mirror solves every direction.
 
@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import argparse
 
-from spinefem.experiments import DIRECTIONS
-from spinefem.protocols import SEGMENTS, STAGES
+from spinefem.io.experiments import DIRECTIONS
+from spinefem.names import SEGMENTS, STAGES
 
 
 def add_load_options(parser: argparse.ArgumentParser) -> None:
@@ -75,9 +75,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the range-of-motion study."""
     from spinefem.config import load_config
-    from spinefem.experiments import load_rom_csv
-    from spinefem.protocols import parse_directions
-    from spinefem.rom import RomStudy
+    from spinefem.io.experiments import load_rom_csv
+    from spinefem.names import parse_directions
+    from spinefem.study.rom import RomStudy
 
     config = load_config(args.config)
     directions = parse_directions(args.directions)

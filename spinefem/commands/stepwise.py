@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 
 from spinefem.commands.rom import add_load_options
-from spinefem.protocols import SEGMENTS, STAGES
+from spinefem.names import SEGMENTS, STAGES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def parse_stages(text: str) -> list[str]:
     """Stages from 'all' or a comma-separated list (validated, protocol order)."""
     from spinefem.errors import InputError
-    from spinefem.protocols import parse_stage
+    from spinefem.names import parse_stage
 
     if text.strip() == "all":
         return list(STAGES)
@@ -53,9 +53,9 @@ def parse_stages(text: str) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     """Run the step-wise protocol."""
     from spinefem.config import load_config
-    from spinefem.experiments import load_rom_csv
-    from spinefem.protocols import parse_directions
-    from spinefem.stepwise import StepwiseStudy
+    from spinefem.io.experiments import load_rom_csv
+    from spinefem.names import parse_directions
+    from spinefem.study.stepwise import StepwiseStudy
 
     config = load_config(args.config)
     experiments = [p for path in args.experiments for p in load_rom_csv(path)]

@@ -15,10 +15,10 @@ from mpi4py import MPI
 import pytest
 
 import spinefem  # noqa: F401  (orders the FEniCSx stack)
-from spinefem import calibration as cal
+from spinefem.calibration import stages as cal
 from spinefem.config import calibrated_overlay, config_to_dict, load_config, parse_config
 from spinefem.errors import InputError
-from spinefem.experiments import load_rom_csv
+from spinefem.io.experiments import load_rom_csv
 
 COARSE = Path(__file__).resolve().parents[1] / "data" / "coarse.toml"
 
@@ -54,7 +54,7 @@ def _calibration(out: Path, data_csv: Path, budget: int, resume: bool = False,
 
 
 def _prepare(path: Path) -> Path:
-    from spinefem.outputs import prepare_output_dir
+    from spinefem.io.outputs import prepare_output_dir
 
     return prepare_output_dir(path, resume=True)
 
@@ -147,7 +147,7 @@ def test_capsule_slack_reaches_the_capsular_law_only():
 
 
 def test_objective_mean_or_max_of_the_squared_relative_errors():
-    from spinefem.experiments import RomPoint
+    from spinefem.io.experiments import RomPoint
 
     points = tuple(RomPoint("L4-L5", d, "intact", 10.0, 5.0, "test")
                    for d in ("flexion", "extension"))

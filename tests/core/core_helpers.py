@@ -122,7 +122,7 @@ def three_bodies(comm: MPI.Comm, n=(4, 4, 3), mu=0.5, kappa=50.0):
     Disc 1 occupies z in [0, 1] and disc 2 z in [1.5, 2.5], cross-section 4 x 3 (mm). Returns
     (w, F, J, Pi, bodies) with bodies = {"S1", "L5", "L4"}, all dofs fixed.
     """
-    from spinefem.bodies import RigidBody
+    from spinefem.mechanics.bodies import RigidBody
 
     msh, ft = stacked_boxes(comm, n=n, size=(4.0, 3.0), blocks=((0.0, 1.0), (1.5, 2.5)))
     w, F, J, Pi = neo_hookean_mixed(msh, mu=mu, kappa=kappa)

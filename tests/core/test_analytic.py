@@ -22,9 +22,9 @@ import ufl
 from core_helpers import cylinder, saint_venant
 from dolfinx import fem
 
-from spinefem.bodies import RigidBody
-from spinefem.coupling import RigidCoupling
-from spinefem.solver import NewtonSolver, SolverParameters
+from spinefem.mechanics.bodies import RigidBody
+from spinefem.mechanics.coupling import RigidCoupling
+from spinefem.mechanics.solver import NewtonSolver, SolverParameters
 
 R, L, E = 1.0, 8.0, 1000.0
 G = E / 2

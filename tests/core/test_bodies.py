@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spinefem import kinematics as kin
-from spinefem.bodies import DofMode, FollowerForce, PointElement, RigidBody
 from spinefem.errors import InputError
+from spinefem.mechanics import kinematics as kin
+from spinefem.mechanics.bodies import DofMode, FollowerForce, PointElement, RigidBody
 
 
 def test_modes_targets_and_loads():

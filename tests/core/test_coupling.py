@@ -7,10 +7,10 @@ import pytest
 from core_helpers import three_bodies
 from dolfinx import fem, mesh
 
-from spinefem import kinematics as kin
-from spinefem.bodies import FollowerForce
-from spinefem.coupling import RigidCoupling
-from spinefem.solver import NewtonSolver, SolverParameters
+from spinefem.mechanics import kinematics as kin
+from spinefem.mechanics.bodies import FollowerForce
+from spinefem.mechanics.coupling import RigidCoupling
+from spinefem.mechanics.solver import NewtonSolver, SolverParameters
 
 
 def _local_random(vec, rng, scale=1.0):

@@ -12,15 +12,15 @@ pytestmark = pytest.mark.slow
 
 
 def test_l4l5_disc_flexion_rotation_then_moment_control(comm):
-    from spinefem.bodies import RigidBody
-    from spinefem.coupling import RigidCoupling
     from spinefem.forms.fibres import compute_fibres
     from spinefem.forms.materials import Annulus, BonyEndplate, Nucleus
     from spinefem.forms.mixed import MixedFormulation
     from spinefem.geometry.anatomy import SegmentAnatomy
     from spinefem.geometry.builder import build_segment
     from spinefem.geometry.tags import SECTORS, Region, Surface, tag
-    from spinefem.solver import NewtonSolver, SolverParameters
+    from spinefem.mechanics.bodies import RigidBody
+    from spinefem.mechanics.coupling import RigidCoupling
+    from spinefem.mechanics.solver import NewtonSolver, SolverParameters
 
     lv = "L4-L5"
     sm = build_segment(SegmentAnatomy(), refine=1, comm=comm, levels=(lv,))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spinefem import kinematics as kin
+from spinefem.mechanics import kinematics as kin
 
 RNG = np.random.default_rng(20261214)
 THETAS = [

@@ -12,9 +12,9 @@ from mpi4py import MPI
 import numpy as np
 from core_helpers import three_bodies
 
-from spinefem.bodies import FollowerForce
-from spinefem.coupling import RigidCoupling
-from spinefem.solver import NewtonSolver, SolverParameters
+from spinefem.mechanics.bodies import FollowerForce
+from spinefem.mechanics.coupling import RigidCoupling
+from spinefem.mechanics.solver import NewtonSolver, SolverParameters
 
 
 def _run(comm):

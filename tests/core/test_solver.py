@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from core_helpers import three_bodies
 
-from spinefem.coupling import RigidCoupling
 from spinefem.errors import ConvergenceError, InputError
-from spinefem.solver import NewtonSolver, SolverParameters
+from spinefem.mechanics.coupling import RigidCoupling
+from spinefem.mechanics.solver import NewtonSolver, SolverParameters
 
 
 @pytest.mark.parametrize("kw", [{"rtol": -1.0}, {"line_search": "wolfe"}, {"cutback": 1.5},
@@ -61,7 +61,7 @@ def test_unreachable_load_raises_and_keeps_last_converged_state(comm):
 
 
 def test_solve_moment_through_the_neutral_zone_matches_direct_moment_control(comm):
-    from spinefem.bodies import FollowerForce
+    from spinefem.mechanics.bodies import FollowerForce
 
     results = []
     for mode in ("direct", "hybrid"):
@@ -310,8 +310,8 @@ def test_out_of_core_files_are_removed_when_the_process_ends(tmp_path):
         "import os, spinefem\n"
         "from core_helpers import three_bodies\n"
         "from mpi4py import MPI\n"
-        "from spinefem.coupling import RigidCoupling\n"
-        "from spinefem.solver import NewtonSolver, SolverParameters\n"
+        "from spinefem.mechanics.coupling import RigidCoupling\n"
+        "from spinefem.mechanics.solver import NewtonSolver, SolverParameters\n"
         "w, F, J, _, b = three_bodies(MPI.COMM_WORLD, n=(3, 3, 2))\n"
         "b['S1'].fix(); b['L5'].free(); b['L4'].free()\n"
         "c = RigidCoupling(w, F, J, list(b.values()))\n"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from spinefem import kinematics as kin
+from spinefem.mechanics import kinematics as kin
 
 
 def random_rotation_vector(rng: np.random.Generator, lo_deg=5.0, hi_deg=20.0) -> np.ndarray:

@@ -10,10 +10,10 @@ import pytest
 from discrete_helpers import block, compose_q, fd_gradient_and_tangent, random_body_q, split, stack
 
 from spinefem import config
-from spinefem import kinematics as kin
-from spinefem.bodies import PointElement, RigidBody
 from spinefem.errors import InputError
-from spinefem.facets import FacetJoint, FacetLaw, FacetSpring
+from spinefem.mechanics import kinematics as kin
+from spinefem.mechanics.bodies import PointElement, RigidBody
+from spinefem.mechanics.facets import FacetJoint, FacetLaw, FacetSpring
 
 ORDER = ["L5", "L4"]
 XB_L5 = np.array([0.0, 0.0, 0.0])

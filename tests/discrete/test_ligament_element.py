@@ -16,10 +16,10 @@ from discrete_helpers import (
     stack,
 )
 
-from spinefem import kinematics as kin
-from spinefem.bodies import PointElement, RigidBody
 from spinefem.errors import InputError
-from spinefem.ligaments import (
+from spinefem.mechanics import kinematics as kin
+from spinefem.mechanics.bodies import PointElement, RigidBody
+from spinefem.mechanics.ligaments import (
     BilinearLaw,
     Ligament,
     PintarLaw,

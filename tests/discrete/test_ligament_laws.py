@@ -12,7 +12,7 @@ import pytest
 
 from spinefem import config
 from spinefem.errors import InputError
-from spinefem.ligaments import (
+from spinefem.mechanics.ligaments import (
     DATASETS,
     LIGAMENT_NAMES,
     BilinearLaw,

@@ -1,4 +1,4 @@
-"""The FE half of the lifting study on the coarse mesh (spinefem.lifting).
+"""The FE half of the lifting study on the coarse mesh (spinefem.study.lifting).
 
 One LiftingModel (L4-S1 intact, swollen once) serves every test of the module; each FE test runs
 one light task (10-20 kg) so that the whole file stays near a minute. The same numbers come out
@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 
 from spinefem.config import load_config
-from spinefem.lifting import LiftingModel, applied_loads, run_task
-from spinefem.loadmodel import loads_for_task
-from spinefem.task import Task, task_from_options
+from spinefem.occupational.lifting import LiftingModel, applied_loads
+from spinefem.occupational.loadmodel import loads_for_task
+from spinefem.occupational.task import Task, task_from_options
+from spinefem.study.lifting import run_task
 
 COARSE = Path(__file__).resolve().parents[1] / "data" / "coarse.toml"
 

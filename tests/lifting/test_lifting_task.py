@@ -10,8 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from spinefem.errors import InputError
-from spinefem.loadmodel import Anthropometry, LoadModelParameters, Muscles
-from spinefem.task import (
+from spinefem.occupational.loadmodel import Anthropometry, LoadModelParameters, Muscles
+from spinefem.occupational.task import (
     CANONICAL_TASKS,
     Load,
     Posture,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from spinefem.loadmodel import (
+from spinefem.occupational.loadmodel import (
     LEVELS,
     G,
     LoadModelParameters,
@@ -16,7 +16,7 @@ from spinefem.loadmodel import (
     loads_for_task,
     rotation,
 )
-from spinefem.task import Load, Posture, Task, Worker, parse_task
+from spinefem.occupational.task import Load, Posture, Task, Worker, parse_task
 
 # Flat discs (no sacral slope, no wedges): the disc axes stay vertical in an upright posture.
 FLAT = LoadModelParameters(alignment=SpineAlignment(sacral_slope_deg=0.0, wedge_L5S1_deg=0.0,

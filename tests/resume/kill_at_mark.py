@@ -30,7 +30,7 @@ def main(argv: list[str]) -> int:
     study, where, sep, *args = argv
     assert sep == "--", argv
     if study == "compression":
-        from spinefem.discmeasures import CompressionStudy
+        from spinefem.study.compression import CompressionStudy
 
         def hook(self, mark):
             if mark == int(where):
@@ -38,7 +38,7 @@ def main(argv: list[str]) -> int:
 
         CompressionStudy._after_mark = hook
     elif study == "lifting":
-        import spinefem.lifting as lifting
+        import spinefem.study.lifting as lifting
 
         index, mark = (int(v) for v in where.split(":"))
 
@@ -48,7 +48,7 @@ def main(argv: list[str]) -> int:
 
         lifting._after_mark = hook
     elif study == "disc-response":
-        from spinefem.discmeasures import DiscResponseStudy
+        from spinefem.study.disc_response import DiscResponseStudy
 
         case, mark = where.rsplit(":", 1)
 

@@ -178,7 +178,7 @@ def _record(out: Path, name: str, record: dict) -> None:
 @pytest.mark.parametrize("complete", [True, False])
 def test_compression_resume_with_other_options_is_one_line_exit_2(tmp_path, complete):
     from spinefem.config import load_config
-    from spinefem.discmeasures import CompressionStudy
+    from spinefem.study.compression import CompressionStudy
 
     study = CompressionStudy(load_config(COARSE), force_N=300.0, follower=True,
                              segment="L4-L5", stage="disc", increments=3, path_points=11)
@@ -293,7 +293,7 @@ def test_resume_with_another_configuration_is_one_line_exit_2(tmp_path, args):
 
 def test_check_resume_params_names_what_differs_and_the_fix():
     from spinefem.errors import InputError
-    from spinefem.study import check_resume_params
+    from spinefem.study.runner import check_resume_params
 
     run = {"force_N": 300.0, "segment": "L4-L5", "config_sha256": "a" * 64}
     check_resume_params("r.json", dict(run), run)  # the same run: no error
@@ -336,7 +336,7 @@ def test_rom_resume_refuses_other_options_or_configuration(tmp_path, monkeypatch
     """A completed run holding a killed run's temporary files, resumed with a changed TOML, with
     another moment, or from a record without params: one line, exit 2, not a byte changed.
     Resumed as it was run: the case is kept (nothing solved), the temporaries are removed."""
-    from spinefem.rom import RomStudy
+    from spinefem.study.rom import RomStudy
 
     out = tmp_path / "out"
     code, err = _inprocess([*args, "--out", str(out)])

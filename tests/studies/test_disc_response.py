@@ -15,9 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from spinefem import kinematics as kin
 from spinefem.config import load_config
-from spinefem.discmeasures import CompressionStudy, DiscMeasures, DiscResponseStudy
+from spinefem.measures.disc import DiscMeasures
+from spinefem.mechanics import kinematics as kin
+from spinefem.study.compression import CompressionStudy
+from spinefem.study.disc_response import DiscResponseStudy
 
 COARSE = Path(__file__).parents[1] / "data" / "coarse.toml"
 

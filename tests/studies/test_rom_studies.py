@@ -24,7 +24,7 @@ import spinefem  # noqa: F401  (orders the FEniCSx stack)
 from spinefem.cli import main
 from spinefem.commands.ligaments import ligament_curves
 from spinefem.config import load_config
-from spinefem.report import Result, acceptance_rows, read_rom_csv
+from spinefem.validation.report import Result, acceptance_rows, read_rom_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 COARSE_TOML = ROOT / "tests" / "data" / "coarse.toml"
@@ -196,7 +196,7 @@ def _fake_rom(path: Path, stage: str, points: dict[tuple[str, float], float]) ->
 
 @pytest.mark.serial
 def test_acceptance_verdicts(tmp_path):
-    from spinefem.experiments import shipped_rom
+    from spinefem.io.experiments import shipped_rom
 
     yam = {(p.direction, p.moment_Nm): p.rotation_deg for p in shipped_rom("intact")}
     good = _fake_rom(tmp_path / "good", "intact", {k: 1.1 * v for k, v in yam.items()})
@@ -214,8 +214,8 @@ def test_acceptance_verdicts(tmp_path):
 def test_user_experiments_add_rows_and_are_drawn(tmp_path):
     """report --experiments: L5-S1 points become prediction rows (at >= 2.5 N*m), compared
     with the L5-S1 curve of their stage, and the ROM figure is redrawn with them."""
-    from spinefem.experiments import load_rom_csv, missing_rom_note
-    from spinefem.report import ReportContent, write_report
+    from spinefem.io.experiments import load_rom_csv, missing_rom_note
+    from spinefem.validation.report import ReportContent, write_report
 
     path = tmp_path / "l5s1"
     path.mkdir()
@@ -290,9 +290,9 @@ def test_rom_is_the_same_on_one_and_two_ranks(tmp_path):
 @pytest.mark.serial
 def test_report_has_a_lifting_section(tmp_path):
     """A `spinefem lifting` result is recognised and tabulated (load model only: fast)."""
-    from spinefem.lifting import run_task
-    from spinefem.report import ReportContent, find_results, write_report
-    from spinefem.task import Task
+    from spinefem.occupational.task import Task
+    from spinefem.study.lifting import run_task
+    from spinefem.validation.report import ReportContent, find_results, write_report
 
     run_task(Task.canonical("squat_50kg"), tmp_path / "runs" / "squat", fe=False, force=True)
     results = find_results([tmp_path / "runs"])

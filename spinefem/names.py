@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from spinefem.errors import InputError
-from spinefem.experiments import DIRECTIONS, LEVELS, STAGES
+from spinefem.io.experiments import DIRECTIONS, LEVELS, STAGES
 
 __all__ = [
     "DIRECTIONS",

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from spinefem.experiments import RomPoint
+from spinefem.io.experiments import RomPoint
 
 log = logging.getLogger(__name__)
 
@@ -123,7 +123,7 @@ def plot_rom(curves: Sequence[RomCurve], experiments: Sequence[RomPoint], path: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from spinefem.experiments import missing_rom_note
+    from spinefem.io.experiments import missing_rom_note
 
     levels = sorted({c.level for c in curves})
     directions = [d for d in ("flexion", "extension", "lateral_bending_left",
@@ -168,10 +168,11 @@ def plot_rom(curves: Sequence[RomCurve], experiments: Sequence[RomPoint], path: 
 def mirrored_case(case: dict[str, Any]) -> dict[str, Any]:
     """The case of the mirror direction, by reflecting every state of a solved ``case``.
 
-    Its ``states`` and ``swelling`` are :func:`spinefem.symmetry.mirror_state` of the source's;
+    Its ``states`` and ``swelling`` are :func:`spinefem.mechanics.symmetry.mirror_state` of the
+    source's;
     ``mirrored_from`` names the source direction; no Newton iterations, no solver timings.
     """
-    from spinefem.symmetry import mirror_direction, mirror_state
+    from spinefem.mechanics.symmetry import mirror_direction, mirror_state
 
     source = case["direction"]
     out = {k: v for k, v in case.items() if k not in ("timings",)}
@@ -195,7 +196,8 @@ class RomStudy:
     brought back to the swollen neutral state before its next direction.
 
     ``mirror``: when both sides of a left/right pair are requested, solve the first one named
-    and derive the other by the mid-sagittal reflection (:mod:`spinefem.symmetry`), provided
+    and derive the other by the mid-sagittal reflection (:mod:`spinefem.mechanics.symmetry`),
+    provided
     the built model is verified mirror-symmetric (each case that solves checks its group's
     model once); if any group finds it is not, the other sides are solved as well. A derived
     case carries ``"mirrored_from": SOURCE``; the summary lists them under ``"mirrored"``.
@@ -221,7 +223,7 @@ class RomStudy:
 
     def __post_init__(self) -> None:
         from spinefem.errors import InputError
-        from spinefem.protocols import (
+        from spinefem.names import (
             parse_directions,
             parse_stage,
             parse_swelling_dT,
@@ -248,7 +250,7 @@ class RomStudy:
         again under --no-mirror) or the experiments (only plotted); ``max_rotation_deg`` only
         under rotation control, the only one it changes.
         """
-        from spinefem.study import config_sha256
+        from spinefem.study.runner import config_sha256
 
         return {"segment": self.segment, "stage": self.stage, "moment_Nm": self.moment_Nm,
                 "control": self.control,
@@ -269,10 +271,10 @@ class RomStudy:
         """
         import time
 
-        from spinefem.outputs import atomic_write_json
-        from spinefem.protocols import RECORD_MOMENTS_NM, primary_index, ramp_fractions
+        from spinefem.io.outputs import atomic_write_json
+        from spinefem.names import RECORD_MOMENTS_NM, primary_index, ramp_fractions
         from spinefem.segment import Segment
-        from spinefem.study import continue_from_mark, remove_states, save_mark_state
+        from spinefem.study.runner import continue_from_mark, remove_states, save_mark_state
 
         start = time.perf_counter()
         if "segment" not in cache:
@@ -282,7 +284,7 @@ class RomStudy:
             cache.update(segment=seg, neutral=seg.solver.z.copy(), swell=swell[-1].to_dict())
         seg = cache["segment"]
         if check_mirror and "mirror" not in cache:
-            from spinefem.symmetry import model_is_mirror_symmetric
+            from spinefem.mechanics.symmetry import model_is_mirror_symmetric
 
             cache["mirror"] = model_is_mirror_symmetric(seg)
         cache["neutral"].copy(seg.solver.z)
@@ -350,13 +352,14 @@ class RomStudy:
         """The case records in ``path/cases`` to keep and to continue, by direction (rank 0).
 
         Only the requested directions' records are read. Each must be of :attr:`params`, else an
-        InputError (:func:`spinefem.study.check_resume_params`); nothing is written. Kept: the
+        InputError (:func:`spinefem.study.runner.check_resume_params`); nothing is written. Kept:
+        the
         complete cases (under --no-mirror not the derived ones, which are solved again);
         continued: the incomplete ones that saved a state.
         """
         import json
 
-        from spinefem.study import check_resume_params
+        from spinefem.study.runner import check_resume_params
 
         done: dict[str, dict] = {}
         partial: dict[str, dict] = {}
@@ -386,9 +389,9 @@ class RomStudy:
 
         from mpi4py import MPI
 
-        from spinefem.experiments import shipped_rom
-        from spinefem.outputs import prepare_output_dir
-        from spinefem.study import on_root, remove_temporaries
+        from spinefem.io.experiments import shipped_rom
+        from spinefem.io.outputs import prepare_output_dir
+        from spinefem.study.runner import on_root, remove_temporaries
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
@@ -428,8 +431,8 @@ class RomStudy:
         cases are written to ``path/cases`` (rank 0) like the solved ones. ``cache`` is handed
         to :meth:`run_case` (the caller may keep the group's model in it).
         """
-        from spinefem.outputs import atomic_write_json
-        from spinefem.study import run_cases
+        from spinefem.io.outputs import atomic_write_json
+        from spinefem.study.runner import run_cases
 
         todo = [d for d in self.directions if d not in done]
         derive = self.mirror_plan(todo, done)
@@ -459,7 +462,7 @@ class RomStudy:
         Of a pair whose both sides are requested, the side named first is solved (or kept from
         ``done`` if its case recorded a symmetric model) and the other one derived.
         """
-        from spinefem.symmetry import mirror_direction
+        from spinefem.mechanics.symmetry import mirror_direction
 
         if not self.mirror:
             return {}
@@ -475,8 +478,8 @@ class RomStudy:
         return derive
 
     def _collect(self, results: list[dict], wall: float, ranks: int) -> None:
-        from spinefem.outputs import provenance
-        from spinefem.protocols import primary_index, segment_levels
+        from spinefem.io.outputs import provenance
+        from spinefem.names import primary_index, segment_levels
 
         levels = segment_levels(self.segment)[0]
         self.curves = []
@@ -510,7 +513,7 @@ class RomStudy:
 
     def write(self, path: Path, experiments: Sequence[RomPoint]) -> None:
         """Write rom.csv, summary.json and rom.png (rank 0)."""
-        from spinefem.outputs import atomic_write_csv, atomic_write_json
+        from spinefem.io.outputs import atomic_write_csv, atomic_write_json
 
         header, rows = rom_table(self.curves)
         atomic_write_csv(path / "rom.csv", header, rows,
@@ -524,7 +527,7 @@ class RomStudy:
 
     def comparison(self) -> list[tuple[str, str, float, float | None, str]]:
         """(level, direction, model ROM, experimental ROM or None, source) at the peak moment."""
-        from spinefem.experiments import shipped_rom
+        from spinefem.io.experiments import shipped_rom
 
         exps = [*shipped_rom(self.stage), *self.experiments]
         rows = []
@@ -570,7 +573,7 @@ def study_main(segment: str, stage: str, description: str,
     import argparse
 
     from spinefem.config import load_config
-    from spinefem.experiments import load_rom_csv
+    from spinefem.io.experiments import load_rom_csv
 
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--out", required=True)

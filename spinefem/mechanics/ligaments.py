@@ -31,7 +31,8 @@ U(q) = sum_i (1/n) int_{l0}^{l_i} F dl; it returns the gradient dU/dq and the ex
     K = (1/n) sum_i [dF/dl g_i g_i^T + F_i d2l_i/dq2],   g_i = dl_i/dq,
 
 with d2l/dq2 = D^T (I - t t^T) D / l + t . d2(x_b - x_a)/dq2, D = d(x_b - x_a)/dq, t the unit
-fibre direction. Ligaments and facet springs implement :class:`spinefem.bodies.PointElement`.
+fibre direction. Ligaments and facet springs implement
+:class:`spinefem.mechanics.bodies.PointElement`.
 :class:`LigamentOptions` (a config section) picks the data set and a calibration force factor per
 ligament.
 """
@@ -50,9 +51,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from spinefem import kinematics
-from spinefem.bodies import PointElement
 from spinefem.errors import InputError
+from spinefem.mechanics import kinematics
+from spinefem.mechanics.bodies import PointElement
 from spinefem.parameters import param
 
 log = logging.getLogger(__name__)
@@ -68,7 +69,7 @@ _PINTAR = "Pintar et al. 1992 J Biomech 25:1351 (via AnyBody AMMR)"
 
 
 # ----------------------------------------------------------------------------------------------
-# parameter validation (shared with spinefem.facets)
+# parameter validation (shared with spinefem.mechanics.facets)
 
 
 def validate_parameters(obj: object) -> None:

@@ -17,9 +17,10 @@ consistent tangent are
 
 The translation part of G_b^T R_s is the sum of slave residuals per component; its rotation part is
 T^T vee(A R^T - R A^T) with A = sum_s R_s e_i (X_s - X_b)^T (a 3 x 3 matrix), and the geometric
-stiffness sum_s R_s d2g_s/dq2 depends on A only (:mod:`spinefem.kinematics`). f_ext,b = (F, T^T M)
+stiffness sum_s R_s d2g_s/dq2 depends on A only (:mod:`spinefem.mechanics.kinematics`). f_ext,b =
+(F, T^T M)
 holds the dead force and the spatial pure moment on the body; f_e and K_e come from point elements
-(ligaments, facets, follower loads, :class:`spinefem.bodies.PointElement`).
+(ligaments, facets, follower loads, :class:`spinefem.mechanics.bodies.PointElement`).
 
 A fixed or prescribed body dof k is a Dirichlet condition on z: its row of the system is replaced
 by alpha_k (z_k - value) = 0, alpha_k = |K_r,kk| of the first tangent (so the constraint residual
@@ -50,9 +51,9 @@ from dolfinx import fem
 from dolfinx.common import Timer
 from dolfinx.fem import petsc as fem_petsc
 
-from spinefem import kinematics as kin
-from spinefem.bodies import PointElement, RigidBody
 from spinefem.errors import InputError
+from spinefem.mechanics import kinematics as kin
+from spinefem.mechanics.bodies import PointElement, RigidBody
 
 logger = logging.getLogger(__name__)
 
@@ -108,7 +109,8 @@ class RigidCoupling:
         bodies: the rigid bodies; each with ``facet_tags`` and ``tags`` naming its interface.
         displacement: index of the displacement subspace of W, or None if W is the displacement
             space itself; "auto": None for a blocked 3-vector space, else 0.
-        elements: point elements (:class:`spinefem.bodies.PointElement`) acting between bodies.
+        elements: point elements (:class:`spinefem.mechanics.bodies.PointElement`) acting between
+        bodies.
         bcs: Dirichlet conditions on W for dofs tied to no body (e.g. the displacement inside a
             nucleus cavity); their dofs leave z and keep the condition's value (re-read at every
             evaluation, so a Constant value may change per step). Slave dofs take precedence.

@@ -33,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from spinefem.experiments import missing_rom_note, shipped_rom
-from spinefem.rom import RomCurve, rotation_at
+from spinefem.io.experiments import missing_rom_note, shipped_rom
+from spinefem.study.rom import RomCurve, rotation_at
 
 log = logging.getLogger(__name__)
 
@@ -190,7 +190,7 @@ def acceptance_rows(results: Sequence[Result],
     of the calibration targets (disc alone 30 %, every other stage 20 %); rows of a level the
     calibration did not use are marked predictions.
     """
-    from spinefem.experiments import pressure_targets
+    from spinefem.io.experiments import pressure_targets
 
     rows: list[AcceptanceRow] = []
     for stage, moments, tol, label in (
@@ -401,7 +401,7 @@ def run_missing(config: Any, out: Path, results: list[Result], directions: Seque
                 moment_Nm: float = 10.0, refine: int | None = None,
                 stepwise: bool = False) -> list[Result]:
     """Run the studies the table needs and ``results`` lack into ``out/runs`` (collective)."""
-    from spinefem.rom import RomStudy
+    from spinefem.study.rom import RomStudy
 
     runs = out / "runs"
     new: list[Result] = []
@@ -419,7 +419,7 @@ def run_missing(config: Any, out: Path, results: list[Result], directions: Seque
             new.extend(find_results([runs / f"rom_{stage}_L4-L5"]))
     if not any(r.kind == "compression" for r in results):
         try:
-            from spinefem.discmeasures import CompressionStudy
+            from spinefem.study.compression import CompressionStudy
         except ImportError:
             log.warning("report: no compression study available; pressure row left empty")
         else:
@@ -429,7 +429,7 @@ def run_missing(config: Any, out: Path, results: list[Result], directions: Seque
             comp.run(runs / "compression_2000N", force=True)
             new.extend(find_results([runs / "compression_2000N"]))
     if stepwise and not any(r.kind == "stepwise" for r in results):
-        from spinefem.stepwise import StepwiseStudy
+        from spinefem.study.stepwise import StepwiseStudy
 
         log.info("report: running the step-wise protocol")
         StepwiseStudy(config, directions=directions, moment_Nm=moment_Nm,
@@ -439,7 +439,7 @@ def run_missing(config: Any, out: Path, results: list[Result], directions: Seque
         from mpi4py import MPI
 
         from spinefem.commands.ligaments import write_ligaments
-        from spinefem.outputs import prepare_output_dir
+        from spinefem.io.outputs import prepare_output_dir
 
         lig = prepare_output_dir(runs / "ligaments", force=True)
         roms = [str(r.path) for r in [*results, *new] if r.kind in ("rom", "stepwise")]
@@ -471,7 +471,7 @@ def _rom_figure(result: Result, figures: Path, experiments: Sequence[Any]) -> li
     Only the data of the result's stage; None (the run's own figure is copied) without user
     data of that stage or without a rom.csv.
     """
-    from spinefem.rom import plot_rom
+    from spinefem.study.rom import plot_rom
 
     csv_path = result.path / "rom.csv"
     stage = str(result.summary.get("stage", "intact"))
@@ -519,7 +519,7 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 def write_report(out: Path, content: ReportContent, config: Any = None) -> str:
     """Write report.md (figures copied to out/figures) and report.json; returns the markdown."""
-    from spinefem.outputs import atomic_write_json, atomic_write_text, provenance
+    from spinefem.io.outputs import atomic_write_json, atomic_write_text, provenance
 
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
@@ -671,13 +671,13 @@ def build_report(config: Any, out: str | Path, from_dirs: Sequence[str | Path] =
                  experiments: Sequence[Any] = ()) -> ReportContent:
     """Read (and with ``run``, complete) the studies and write the report (collective).
 
-    ``experiments``: more experimental ROM points (:func:`spinefem.experiments.load_rom_csv`)
+    ``experiments``: more experimental ROM points (:func:`spinefem.io.experiments.load_rom_csv`)
     for the table and the ROM figures' notes.
     """
     from mpi4py import MPI
 
-    from spinefem.experiments import DIRECTIONS
-    from spinefem.outputs import prepare_output_dir
+    from spinefem.io.experiments import DIRECTIONS
+    from spinefem.io.outputs import prepare_output_dir
 
     comm = MPI.COMM_WORLD
     path = prepare_output_dir(out, force=force, comm=comm)

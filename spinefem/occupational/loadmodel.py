@@ -76,8 +76,8 @@ from typing import Any
 import numpy as np
 
 from spinefem.errors import InputError
+from spinefem.occupational.task import Load, Posture, Task, Worker
 from spinefem.parameters import param
-from spinefem.task import Load, Posture, Task, Worker
 
 __all__ = [
     "LEVELS",

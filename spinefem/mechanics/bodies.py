@@ -1,7 +1,8 @@
 """Rigid bodies (vertebrae), their dof modes, and loads that act on them.
 
 A rigid body b carries 6 dofs q_b = (c_x, c_y, c_z, theta_x, theta_y, theta_z): the translation c
-(mm) of its reference point X_b and its rotation vector theta (rad), see :mod:`spinefem.kinematics`.
+(mm) of its reference point X_b and its rotation vector theta (rad), see
+:mod:`spinefem.mechanics.kinematics`.
 Each dof has one mode, and a value whose meaning depends on the mode:
 
 - ``fixed``: q_k = 0;
@@ -25,8 +26,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from spinefem import kinematics as kin
 from spinefem.errors import InputError
+from spinefem.mechanics import kinematics as kin
 
 DOF_NAMES = ("ux", "uy", "uz", "rx", "ry", "rz")
 """Names of the 6 body dofs: translations (mm) then rotation-vector components (rad)."""

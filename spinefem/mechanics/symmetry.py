@@ -54,7 +54,7 @@ def mirror_axial(w: Any) -> list[float]:
 
 def mirror_direction(direction: str) -> str:
     """The direction that ``direction`` becomes under the reflection (left <-> right)."""
-    from spinefem.protocols import parse_directions
+    from spinefem.names import parse_directions
 
     (name,) = parse_directions([direction])
     mirrored = mirror_name(name)

@@ -21,7 +21,8 @@ with energy U = int_0^d F dd. The element returns dU/dq and its exact Hessian
 where d2s/dq2 includes the rotation of the normal with the caudal body:
 ds/dq_d = Jn^T (x_c - x_d) - J_d^T n, ds/dq_c = J_c^T n, with Jn = dn/dq_d (only its theta
 columns are non-zero). n is evaluated as x(X_b + N) - (X_b + c) for the caudal body (reference
-point X_b), so that its first and second derivatives come from :mod:`spinefem.kinematics` exactly.
+point X_b), so that its first and second derivatives come from :mod:`spinefem.mechanics.kinematics`
+exactly.
 
 A :class:`FacetJoint` groups the springs of one level (the seed paper used five, one per
 controlled motion, each tuned separately) and evaluates them together.
@@ -37,10 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from spinefem import kinematics
 from spinefem.errors import InputError
-from spinefem.ligaments import BodyQ, Forces, Tangents, _body_q, _points, toe_linear
-from spinefem.ligaments import validate_parameters as _validate
+from spinefem.mechanics import kinematics
+from spinefem.mechanics.ligaments import BodyQ, Forces, Tangents, _body_q, _points, toe_linear
+from spinefem.mechanics.ligaments import validate_parameters as _validate
 from spinefem.parameters import param
 
 log = logging.getLogger(__name__)

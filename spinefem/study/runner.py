@@ -223,7 +223,7 @@ def remove_states(cases: Any, stem: str, keep: str | None = None) -> None:
 def remove_temporaries(*directories: Any) -> None:
     """Remove the temporary files of writes a killed run left in ``directories`` (one rank).
 
-    :func:`spinefem.outputs.atomic_write_bytes` writes ``.NAME.tmp-PID`` beside ``NAME`` and
+    :func:`spinefem.io.outputs.atomic_write_bytes` writes ``.NAME.tmp-PID`` beside ``NAME`` and
     renames it; a run killed in between leaves it behind. Call before a resumed run writes.
     """
     from pathlib import Path

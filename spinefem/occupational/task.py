@@ -185,7 +185,8 @@ class Posture:
 
     ``load_distance_mm`` is the horizontal distance of the load's centre of mass in front of
     L5-S1 (negative: behind); unset (None) derives it from the posture and the hold
-    (see :mod:`spinefem.loadmodel`). ``kind`` names the technique and is recorded with the
+    (see :mod:`spinefem.occupational.loadmodel`). ``kind`` names the technique and is recorded with
+    the
     results; the loads follow from the angles and the load distance alone (a squat differs from
     a stoop by its smaller trunk flexion and a closer load, which the task gives).
     """

@@ -1,4 +1,6 @@
-"""Newton solver with adaptive load stepping for a :class:`spinefem.coupling.RigidCoupling`.
+"""Newton solver with adaptive load stepping for a rigid coupling.
+
+The problem is a :class:`spinefem.mechanics.coupling.RigidCoupling`.
 
 Each increment solves r(z; lambda) = 0 for the load factor lambda with PETSc SNES (Newton; full
 steps by default, ``line_search = "basic"``: on the segment, backtracking crept with ~10 % steps
@@ -67,10 +69,10 @@ from petsc4py import PETSc
 import numpy as np
 from dolfinx.common import Timer, timing
 
-from spinefem import kinematics as kin
-from spinefem.bodies import DOF_NAMES, DofMode, RigidBody, dof_index
-from spinefem.coupling import RigidCoupling
 from spinefem.errors import ConvergenceError, InputError
+from spinefem.mechanics import kinematics as kin
+from spinefem.mechanics.bodies import DOF_NAMES, DofMode, RigidBody, dof_index
+from spinefem.mechanics.coupling import RigidCoupling
 from spinefem.parameters import param
 
 logger = logging.getLogger(__name__)

@@ -2,7 +2,7 @@
 
 The seed paper calibrated L4-L5 stage by stage (its Figs. 5-6): the annulus alone, then the
 nucleus, each ligament, the facets, up to the intact segment. :class:`StepwiseStudy` runs one
-:class:`spinefem.rom.RomStudy` per stage (each stage's directions run at the same time on the
+:class:`spinefem.study.rom.RomStudy` per stage (each stage's directions run at the same time on the
 available ranks) into ``DIR/stages/STAGE/`` and gathers the curves:
 
 - ``DIR/rom.csv``: ``level,direction,stage,moment_Nm,rotation_deg,coupled_*_deg``, all stages;
@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from spinefem.experiments import DIRECTIONS, STAGES, RomPoint
-from spinefem.rom import RomCurve, rom_table, rotation_at
+from spinefem.io.experiments import DIRECTIONS, STAGES, RomPoint
+from spinefem.study.rom import RomCurve, rom_table, rotation_at
 
 log = logging.getLogger(__name__)
 
@@ -129,7 +129,7 @@ class StepwiseStudy:
     """The step-wise protocol (see ``spinefem stepwise --help``): one ROM study per stage.
 
     ``experiments``: extra experimental points (any stages; each stage's points are plotted
-    with it). The shipped data (:func:`spinefem.experiments.shipped_rom`) are always added.
+    with it). The shipped data (:func:`spinefem.io.experiments.shipped_rom`) are always added.
     """
 
     config: Any
@@ -148,7 +148,7 @@ class StepwiseStudy:
 
     def __post_init__(self) -> None:
         from spinefem.errors import InputError
-        from spinefem.protocols import parse_directions, parse_stage
+        from spinefem.names import parse_directions, parse_stage
 
         stages = [parse_stage(s) for s in self.stages]
         if not stages:
@@ -159,7 +159,7 @@ class StepwiseStudy:
         self._study(self.stages[0])
 
     def _study(self, stage: str) -> Any:
-        from spinefem.rom import RomStudy
+        from spinefem.study.rom import RomStudy
 
         return RomStudy(self.config, segment=self.segment, stage=stage,
                         directions=self.directions, moment_Nm=self.moment_Nm,
@@ -169,7 +169,7 @@ class StepwiseStudy:
 
     def all_experiments(self) -> list[RomPoint]:
         """The shipped points of the stages run, then the user's."""
-        from spinefem.experiments import shipped_rom
+        from spinefem.io.experiments import shipped_rom
 
         return [*(p for s in self.stages for p in shipped_rom(s)),
                 *(p for p in self.experiments if p.stage in self.stages)]
@@ -179,15 +179,15 @@ class StepwiseStudy:
         """Run every stage (collective on COMM_WORLD) and write the results to ``out``.
 
         ``resume``: each stage resumes as ``spinefem rom --resume`` does; the records of every
-        stage are checked (:meth:`spinefem.rom.RomStudy.stored_cases`) before any stage runs,
+        stage are checked (:meth:`spinefem.study.rom.RomStudy.stored_cases`) before any stage runs,
         so other options or another configuration are an InputError before any file changes.
         """
         import time
 
         from mpi4py import MPI
 
-        from spinefem.outputs import prepare_output_dir
-        from spinefem.study import on_root, remove_temporaries
+        from spinefem.io.outputs import prepare_output_dir
+        from spinefem.study.runner import on_root, remove_temporaries
 
         comm = MPI.COMM_WORLD
         start = time.perf_counter()
@@ -217,7 +217,7 @@ class StepwiseStudy:
         return self.summary
 
     def _collect(self, wall: float, ranks: int) -> None:
-        from spinefem.outputs import provenance
+        from spinefem.io.outputs import provenance
 
         rom = {s: st.summary["rom_deg"] for s, st in self.studies.items()}
         nz = {s: st.summary["neutral_zone_deg"] for s, st in self.studies.items()}
@@ -249,7 +249,7 @@ class StepwiseStudy:
 
     def write(self, path: Path) -> None:
         """Write rom.csv, summary.json and one stepwise_DIRECTION.png per direction (rank 0)."""
-        from spinefem.outputs import atomic_write_csv, atomic_write_json
+        from spinefem.io.outputs import atomic_write_csv, atomic_write_json
 
         header, rows = rom_table(self.curves)
         atomic_write_csv(path / "rom.csv", header, rows,

@@ -3,7 +3,7 @@
 The seed paper (section 2.4) calibrated L4-L5 in the order opposite to the step-wise reduction
 experiments: the annulus alone first, then the nucleus, each ligament, the facet springs, each
 stage varying only the structure it adds, the earlier ones frozen. :class:`Calibration` does the
-same over :data:`spinefem.protocols.STAGES`:
+same over :data:`spinefem.names.STAGES`:
 
 - ``annulus_only``: ``annulus.a1_scale``, ``annulus.a2_scale`` (multiply a1, a2 of the five
   sectors of ``materials.annulus.sectors``), optionally a factor per sector
@@ -40,7 +40,7 @@ Optimiser: :func:`scipy.optimize.minimize` (Nelder-Mead with bounds) on the unit
 parameter mapped to its bounds (logarithmically for scale factors and stiffnesses). Stops on
 ``xatol``/``fatol`` or when the budget of evaluations per stage is used up (a hard limit: the best
 point seen is returned). Every evaluation is deterministic: a fresh :class:`Segment` per case,
-cases dealt to fixed rank groups by :func:`spinefem.study.run_cases`.
+cases dealt to fixed rank groups by :func:`spinefem.study.runner.run_cases`.
 
 Parallel: the cases of one parameter vector (each ROM direction, the pressure case) are
 independent and run at the same time on the rank groups.
@@ -74,8 +74,8 @@ import numpy as np
 
 from spinefem.config import FACET_SPRING_LABELS
 from spinefem.errors import ConvergenceError, InputError
-from spinefem.experiments import PressureTarget, RomPoint
-from spinefem.protocols import STAGES
+from spinefem.io.experiments import PressureTarget, RomPoint
+from spinefem.names import STAGES
 
 log = logging.getLogger(__name__)
 
@@ -230,7 +230,7 @@ class StageData:
     @property
     def directions(self) -> list[str]:
         """The directions of the ROM points, in the order of :data:`DIRECTIONS`."""
-        from spinefem.experiments import DIRECTIONS
+        from spinefem.io.experiments import DIRECTIONS
 
         present = {p.direction for p in self.rom}
         return [d for d in DIRECTIONS if d in present]
@@ -251,7 +251,7 @@ def collect_data(stages: Sequence[str], extra: Sequence[RomPoint] = (), shipped:
     ROM points below ``min_moment_Nm`` are left out (e.g. 2.5 to fit outside the neutral zone,
     where the relative errors of the small rotations would dominate the objective).
     """
-    from spinefem.experiments import pressure_targets, shipped_rom
+    from spinefem.io.experiments import pressure_targets, shipped_rom
 
     if not 0.0 <= min_moment_Nm <= 50.0:
         raise InputError(f"--min-moment-Nm {min_moment_Nm:g} is out of range [0, 50] N*m")
@@ -293,7 +293,7 @@ def _run_case(case: tuple[str, str], config: Any, stage: str, data: StageData,
     The model is built and swollen once per rank group and evaluation (``cache``); each case
     starts from the swollen neutral state.
     """
-    from spinefem.protocols import primary_index
+    from spinefem.names import primary_index
     from spinefem.segment import Segment
 
     start = time.perf_counter()
@@ -371,7 +371,7 @@ def evaluate_cases(config: Any, stage: str, data: StageData, increments: int = 1
     """Run the cases of ``data`` for ``config`` on the rank groups (collective)."""
     from mpi4py import MPI
 
-    from spinefem.study import run_cases
+    from spinefem.study.runner import run_cases
 
     comm = MPI.COMM_WORLD if comm is None else comm
     world = comm.rank
@@ -496,7 +496,7 @@ class Calibration:
     """The step-wise calibration (see the module docstring and ``spinefem calibrate --help``).
 
     Collective on COMM_WORLD: every rank runs the optimiser identically and takes part in the
-    evaluations (run on the rank groups of :func:`spinefem.study.run_cases`).
+    evaluations (run on the rank groups of :func:`spinefem.study.runner.run_cases`).
     """
 
     config: Any
@@ -575,7 +575,7 @@ class Calibration:
         from mpi4py import MPI
 
         from spinefem.config import config_to_dict
-        from spinefem.outputs import atomic_write_json
+        from spinefem.io.outputs import atomic_write_json
 
         base = config_to_dict(config)
         key = self._key(stage, base, params, values)
@@ -877,7 +877,7 @@ def write_overlay(path: str | Path, values: dict[str, float], texts: dict[str, s
     import tomllib
 
     from spinefem.config import calibrated_overlay, parse_config
-    from spinefem.outputs import atomic_write_text
+    from spinefem.io.outputs import atomic_write_text
 
     path = Path(path)
     previous = calibrated_overlay(path) if keep_previous and path.is_file() else None
@@ -983,7 +983,7 @@ def acceptance(rows_by_stage: dict[str, list[dict[str, Any]]]) -> list[tuple[str
 
 def write_report(cal: Calibration, path: Path, mesh: str, extra: Sequence[str] = ()) -> None:
     """Write DIR/report.md and DIR/fit_<stage>.png (rank 0)."""
-    from spinefem.outputs import atomic_write_text
+    from spinefem.io.outputs import atomic_write_text
 
     lines = [f"# spinefem calibration ({datetime.date.today().isoformat()})", "",
              f"Mesh: {mesh}. Budget {cal.budget} evaluations per stage; objective: {cal.norm} "
@@ -1048,7 +1048,7 @@ def _finish(cal: Calibration, config: Any, out: Path, extra: Sequence[str] = ())
     """Write the outputs of one calibration into ``out`` (collective; rank 0 writes)."""
     from mpi4py import MPI
 
-    from spinefem.outputs import atomic_write_json, atomic_write_text, provenance
+    from spinefem.io.outputs import atomic_write_json, atomic_write_text, provenance
 
     mesh = _mesh_of(cal, config)
     values, texts = cal.provenance_texts(mesh)
@@ -1083,8 +1083,8 @@ def run_calibration(config_path: str | None, out: str | Path, stages: Sequence[s
     from mpi4py import MPI
 
     from spinefem.config import CALIBRATED, load_config
-    from spinefem.experiments import load_rom_csv
-    from spinefem.outputs import prepare_output_dir
+    from spinefem.io.experiments import load_rom_csv
+    from spinefem.io.outputs import prepare_output_dir
 
     out = prepare_output_dir(out, force=force, resume=resume)
     extra = [p for stage, path in data for p in load_rom_csv(path, stage=stage)]

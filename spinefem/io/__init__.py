@@ -1,0 +1,1 @@
+"""Files in and out: guarded output directories, provenance, experimental data."""

@@ -1,0 +1,1 @@
+"""Load protocols of a segment: pure moments, rotation control, compression, swelling."""

@@ -1,0 +1,1 @@
+"""Measurements of a solved segment: disc height, bulge, pressure, stresses, ROM curves."""

@@ -1,0 +1,1 @@
+"""The mechanics below the segment: rotations, rigid bodies, coupling, solver, point elements."""

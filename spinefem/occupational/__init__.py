@@ -1,0 +1,1 @@
+"""Occupational loading: tasks, the link-segment load model, the FE model of a task."""

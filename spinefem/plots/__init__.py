@@ -1,0 +1,1 @@
+"""Figures: the model beside the experiments."""

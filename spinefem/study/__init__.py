@@ -1,0 +1,1 @@
+"""Studies: independent load cases on rank groups, resumable case records."""

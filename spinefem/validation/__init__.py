@@ -1,0 +1,1 @@
+"""Validation: the acceptance table and the report."""
