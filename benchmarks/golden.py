@@ -20,6 +20,7 @@ import argparse
 import csv
 import json
 import math
+import re
 import os
 import signal
 import subprocess
@@ -36,7 +37,8 @@ MPIRUN = str(Path(PY).with_name("mpirun"))
 #: keys that say when, how long or with what software a run was made, not what it computed
 VOLATILE = {"case_seconds", "wall_time_s", "created", "command", "timings", "seconds",
             "setup_seconds", "versions", "host", "git", "python", "elapsed_s", "cpu",
-            "config_path", "out", "path", "wall_s", "minutes", "started", "finished"}
+            "config_path", "out", "path", "wall_s", "minutes", "started", "finished",
+            "build_seconds"}
 
 C = ["--config", COARSE]
 
@@ -191,6 +193,12 @@ def _differs(a, b, rtol: float) -> bool:
     return a != b
 
 
+def _stable(numbers: dict) -> dict:
+    """``numbers`` without the keys that say when or how long (a capture of an older list)."""
+    return {k: v for k, v in numbers.items()
+            if not VOLATILE & set(re.split(r"[/\[\]]", k))}
+
+
 def compare(old_path: Path, new_path: Path, rtol: float) -> int:
     """Print what differs between two captures; 1 if anything does."""
     old, new = json.loads(old_path.read_text()), json.loads(new_path.read_text())
@@ -205,7 +213,7 @@ def compare(old_path: Path, new_path: Path, rtol: float) -> int:
             problems.append(f"{name}: exit {a['exit']} -> {b['exit']}")
         if a["files"] != b["files"]:
             problems.append(f"{name}: files {sorted(set(a['files']) ^ set(b['files']))}")
-        na, nb = a["numbers"], b["numbers"]
+        na, nb = _stable(a["numbers"]), _stable(b["numbers"])
         for key in sorted({*na, *nb}):
             if key not in na or key not in nb:
                 problems.append(f"{name}: {key} only in {'new' if key not in na else 'old'}")
