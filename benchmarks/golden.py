@@ -20,8 +20,8 @@ import argparse
 import csv
 import json
 import math
-import re
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -135,7 +135,7 @@ def _run(ranks: int, args: list[str], out: Path) -> dict:
 
 
 def _killed_rom(ranks: int, work: Path) -> dict:
-    """rom flexion SIGKILLed once its record points to a saved mark, then --resume."""
+    """A rom flexion run SIGKILLed once its record points to a saved mark, then --resume."""
     out = work / "rom_killed"
     args = ["rom", *C, "--segment", "L4-L5", "--directions", "flexion", "--out", str(out)]
     proc = subprocess.Popen(_cmd(ranks, args), stdout=subprocess.DEVNULL,
