@@ -19,11 +19,17 @@ component while the other five dofs stay free. A level's rotation is the rotatio
 vertebra relative to its caudal one, R_rel = R_caudal^T R_cranial, as a rotation vector in that
 level's own frame, measured from the neutral (swollen) position of the segment.
 
-Load protocols (every ramp starts from the current equilibrium; the caudal-most vertebra is fixed):
+Load protocols (:mod:`spinefem.loading`; every ramp starts from the current equilibrium, the
+caudal-most vertebra is fixed):
 
-- :meth:`Segment.swell`: the swelling pre-step, dT ramped 0 -> dT, all other bodies free;
-- :meth:`Segment.moment`: a pure moment about a test-frame axis on the loaded vertebra (moment
-  control; its other dofs free, intermediate vertebrae free);
+- :meth:`Segment.swell`: the swelling pre-step, dT ramped 0 -> dT, all other bodies free; its
+  equilibrium is the neutral position;
+- :meth:`Segment.moment`: a pure moment about a test-frame axis on the loaded vertebra, its other
+  dofs and the intermediate vertebrae free. A disc is very soft about its reference state (slack
+  fibres, the neutral zone), where Newton under a prescribed moment overshoots; so the path to
+  the first mark is followed in rotation control, the crossing state is released to the pure
+  moment, each later mark is reached in moment control from the mark below, and a moment ramp
+  that fails goes on in rotation control (:mod:`spinefem.loading.moment`);
 - :meth:`Segment.rotation`: the primary rotation of the loaded vertebra prescribed, its other five
   dofs free, the reaction moment read out (rotation control);
 - :meth:`Segment.compression`: an axial force on the loaded vertebra, dead (along -z of the test
@@ -31,7 +37,9 @@ Load protocols (every ramp starts from the current equilibrium; the caudal-most 
 
 Every converged increment gives a :class:`State`: level rotations, the applied moment, nucleus
 pressures, ligament and facet forces, body dofs. A step that does not converge raises
-:class:`spinefem.errors.ConvergenceError` after restoring the last converged state.
+:class:`spinefem.errors.ConvergenceError` after restoring the last converged state. The state can
+be kept in memory (:meth:`Segment.checkpoint`) or written to disk to resume a run
+(:meth:`Segment.save_state`, :mod:`spinefem.checkpoint`).
 """
 
 from __future__ import annotations
@@ -41,12 +49,15 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from mpi4py import MPI
 
 import numpy as np
 
+from spinefem import checkpoint as state_io
+from spinefem import loading
 from spinefem.config import ModelConfig, load_config
 from spinefem.errors import InputError
 from spinefem.logs import PhaseTimer
@@ -59,9 +70,11 @@ from spinefem.names import (
     ligaments_in_stage,
     nucleus_in_stage,
     parse_stage,
-    primary_index,
     segment_levels,
 )
+
+if TYPE_CHECKING:
+    from spinefem.mechanics.solver import IncrementRecord
 
 log = logging.getLogger(__name__)
 
@@ -69,10 +82,6 @@ __all__ = ["Segment", "State"]
 
 #: The vertebrae above and below each level: (cranial, caudal).
 LEVEL_BODIES = {"L4-L5": ("L4", "L5"), "L5-S1": ("L5", "S1")}
-#: a rotation ramp towards a mark aims at this much above the mark's moment (Segment.moment)
-AIM_MARGIN = 0.02
-#: Segment.moment reaches each mark above the first by moment control from the mark below
-MOMENT_CONTROL_ABOVE_MARK = True
 
 
 @dataclass
@@ -218,15 +227,12 @@ class Segment:
                 list(self.bodies.values()),
                 elements=[*self.ligaments, *self.facet_joints, *self.followers],
                 jit_options=self.formulation.jit_options)
-        for name, body in self.bodies.items():
-            if name == self.fixed_body:
-                body.fix()
-            else:
-                body.free()
+        loading.free_all(self)
         with self.timer("solver setup"):
             self.solver = NewtonSolver(self.coupling,
                                        SolverParameters.from_options(config.solver))
-        self._neutral: dict[str, np.ndarray] = {lv: np.eye(3) for lv in self.levels}
+        #: the relative rotation R_caudal^T R_cranial of each level at the neutral position
+        self.neutral: dict[str, np.ndarray] = {lv: np.eye(3) for lv in self.levels}
         #: after each mark of :meth:`moment` (on entry to :meth:`compression`): what the rest of
         #: the ramp needs besides the state
         self.progress: dict[str, Any] = {}
@@ -306,19 +312,20 @@ class Segment:
 
     def level_rotation_deg(self, level: str) -> np.ndarray:
         """Rotation vector (deg) of the level from its neutral position, in its level frame."""
-        R = self._neutral[level].T @ self.relative_rotation(level)
+        R = self.neutral[level].T @ self.relative_rotation(level)
         return np.degrees(self.level_rotation[level].T @ kin.rotation_vector(R))
 
     def set_neutral(self) -> None:
         """Take the current state as the neutral position of every level."""
-        self._neutral = {lv: self.relative_rotation(lv) for lv in self.levels}
+        self.neutral = {lv: self.relative_rotation(lv) for lv in self.levels}
 
     def nucleus_pressure(self) -> dict[str, float]:
         """Volume-averaged hydrostatic pressure of each nucleus (MPa, compression positive)."""
         return {lv: self.formulation.hydrostatic_pressure([t])
                 for lv, t in self.nucleus_tags.items()}
 
-    def _state(self, step: str, rec, load: float) -> State:
+    def state(self, step: str, rec: IncrementRecord, load: float) -> State:
+        """The :class:`State` of the converged increment ``rec`` of ``step``, at ``load``."""
         q = self.coupling.q_by_body
         loaded = self.loaded_body
         M = np.asarray(rec.reaction_moments[loaded]) + self.bodies[loaded].moment
@@ -339,89 +346,31 @@ class Segment:
     # ------------------------------------------------------------------ state and fields
     def checkpoint(self) -> Any:
         """A copy of the current converged state (reduced unknowns z), for :meth:`restore`."""
-        return self.solver.z.copy()
+        return state_io.checkpoint(self)
 
     def restore(self, checkpoint: Any) -> None:
         """Return the model to a state taken by :meth:`checkpoint` (collective)."""
-        checkpoint.copy(self.solver.z)
-        self.solver.restore()
-        self.solver.load_factor = 0.0
+        state_io.restore(self, checkpoint)
 
-    def save_state(self, directory: Any) -> None:
+    def save_state(self, directory: str | Path) -> None:
         """Write the converged state to ``directory`` for :meth:`load_state` (collective).
 
         One ``rank{r}of{n}.npz`` per rank (its part of z, in this distribution) plus everything
         the next increment depends on (body dof modes and values, the constraint scale, the
         swelling, the follower magnitudes, the neutral position, the load factor), written then
-        renamed. A state can be loaded only by a model of the same configuration on the same
-        number of ranks.
+        renamed (:mod:`spinefem.checkpoint`). A state can be loaded only by a model of the same
+        configuration on the same number of ranks.
         """
-        from pathlib import Path
+        state_io.save_state(self, directory)
 
-        directory = Path(directory)
-        if self.comm.rank == 0:
-            directory.mkdir(parents=True, exist_ok=True)
-        self.comm.barrier()
-        names = sorted(self.bodies)
-        data = {
-            "z": self.solver.z.getArray(readonly=True).copy(),
-            "modes": np.array([[str(m) for m in self.bodies[n].modes] for n in names]),
-            "values": np.array([self.bodies[n].values for n in names]),
-            "bodies": np.array(names),
-            "alpha": self.coupling.constraint_scale,
-            "swelling": np.array(float(self.formulation.swelling.value)),
-            "neutral_levels": np.array(sorted(self._neutral)),
-            "neutral": np.array([self._neutral[lv] for lv in sorted(self._neutral)]),
-            "load_factor": np.array(self.solver.load_factor),
-            "dofs": np.array(self.dofs),
-            "followers": np.array([f.magnitude for f in self.followers], dtype=float),
-        }
-        name = f"rank{self.comm.rank}of{self.comm.size}.npz"
-        tmp = directory / f".{name}.tmp.npz"
-        np.savez(tmp, **data)
-        tmp.replace(directory / name)
-        self.comm.barrier()
-
-    def load_state(self, directory: Any) -> bool:
+    def load_state(self, directory: str | Path) -> bool:
         """Load a state written by :meth:`save_state` (collective).
 
         Returns False, the model unchanged, if there is none for this number of ranks or it
         does not fit this model. The follower magnitudes are restored when the state holds them
-        (states written before they were saved leave them as they are).
+        (a state without them leaves them as they are).
         """
-        from pathlib import Path
-
-        path = Path(directory) / f"rank{self.comm.rank}of{self.comm.size}.npz"
-        data = None
-        ok = path.exists()
-        if ok:
-            try:
-                data = dict(np.load(path))
-                ok = (int(data["dofs"]) == self.dofs
-                      and data["z"].size == self.solver.z.getLocalSize()
-                      and sorted(self.bodies) == list(data["bodies"]))
-            except (OSError, ValueError, KeyError):
-                ok = False
-        if not self.comm.allreduce(ok, op=MPI.LAND):
-            return False
-        self.solver.z.getArray()[:] = data["z"]
-        for name, modes, values in zip(data["bodies"], data["modes"], data["values"],
-                                       strict=True):
-            body = self.bodies[str(name)]
-            for k, (m, v) in enumerate(zip(modes, values, strict=True)):
-                body.set_dof(k, str(m), float(v))
-        self.coupling.set_constraint_scale(data["alpha"])
-        self.formulation.swelling.value = float(data["swelling"])
-        followers = np.atleast_1d(data.get("followers", np.zeros(0)))
-        if followers.size == len(self.followers):
-            for f, magnitude in zip(self.followers, followers, strict=True):
-                f.magnitude = float(magnitude)
-        self._neutral = {str(lv): np.asarray(R) for lv, R in
-                         zip(data["neutral_levels"], data["neutral"], strict=True)}
-        self.coupling.refresh_constraints()
-        self.solver.restore()
-        self.solver.load_factor = float(data["load_factor"])
-        return True
+        return state_io.load_state(self, directory)
 
     def _cell_fields(self) -> dict[str, Any]:
         """DG0 fields of the fibre stretches and the Cauchy stress, built once."""
@@ -496,74 +445,14 @@ class Segment:
             writer.write(time_value)
 
     # ------------------------------------------------------------------ load protocols
-    def _run(self, step: str, apply: Callable[[float], None], marks: Sequence[float],
-             scale: float, callback: Callable[[State], None] | None, start: float = 0.0,
-             stop: Callable[[Any], bool] | None = None, control: str = "",
-             initial_increment: float | None = None) -> list[State]:
-        """Ramp lambda start -> 1 landing on ``marks``; one State per converged increment.
-
-        ``stop(record)`` ends the ramp early (after that increment).
-        """
-        solver = self.solver
-        solver.load_factor = float(start)
-        out: list[State] = []
-        stopped = False
-
-        def record(rec) -> None:
-            state = self._state(step, rec, rec.load_factor * scale)
-            out.append(state)
-            self.states.append(state)
-            if callback is not None:
-                callback(state)
-
-        def until(rec) -> bool:
-            nonlocal stopped
-            stopped = stop is not None and bool(stop(rec))
-            return stopped
-
-        with self.timer(step):
-            for mark in sorted(set(float(m) for m in marks) | {1.0}):
-                if mark > solver.load_factor + 1e-12 and not stopped:
-                    solver.solve_path(apply, end=mark, callback=record, stop=until,
-                                      control=control or step,
-                                      initial_increment=initial_increment)
-        return out
-
-    def _free_all(self) -> None:
-        for name, body in self.bodies.items():
-            if name == self.fixed_body:
-                body.fix()
-            else:
-                body.free()
-
-    def _free_rotations_except(self, k: int) -> None:
-        """Free the loaded body's other rotation dofs; prescribe k at its current value.
-
-        The same equilibrium when the moment on k was the reaction.
-        """
-        body = self.bodies[self.loaded_body]
-        body.prescribe(k, float(self.coupling.q_by_body[self.loaded_body][k]))
-        body.free([j for j in (3, 4, 5) if j != k])
-
     def swell(self, dT: float | None = None,
               callback: Callable[[State], None] | None = None) -> list[State]:
         """The swelling pre-step: nucleus dT ramped to ``dT`` (config default), bodies free.
 
-        Ends by taking the swollen equilibrium as the neutral position of every level.
+        Ends by taking the swollen equilibrium as the neutral position of every level
+        (:func:`spinefem.loading.swelling.swell`).
         """
-        dT = self.config.swelling.dT if dT is None else float(dT)
-        if dT < 0:
-            raise InputError(f"swelling dT = {dT} must be >= 0 degC")
-        self._free_all()
-        swelling = self.formulation.swelling
-
-        def apply(lam: float) -> None:
-            swelling.value = lam * dT
-
-        states = self._run("swelling", apply, [1.0], dT, callback,
-                           initial_increment=self.config.swelling.increment)
-        self.set_neutral()
-        return states
+        return loading.swell(self, dT, callback)
 
     def moment(self, direction: str, peak_Nm: float, marks: Sequence[float] = (1.0,),
                callback: Callable[[State], None] | None = None,
@@ -572,31 +461,33 @@ class Segment:
         """Pure moment (N*m) on the loaded vertebra about the direction's test-frame axis.
 
         The states at the moments ``marks`` (fractions of the peak) are equilibria under the pure
-        moment, exactly. Up to the first mark the path is followed in rotation control: a disc
-        is very soft about its reference state (slack fibres) and its tangent changes abruptly
-        as fibres are recruited, so Newton under a prescribed moment from rest overshoots and
-        crawls, while a prescribed rotation converges in a few iterations. Each later mark is
-        reached under moment control from the pure-moment state of the mark below it (every
-        rotation dof loaded, the moment about the axis ramped in adaptive increments from the
-        tangent predictor, whose cut-backs' states are kept): past the neutral zone that took
-        196 instead of 248 Newton iterations on the intact L4-S1 sweep to 10 N*m (B2), to the
-        same marks. Should it fail, the path goes on from its last converged state in rotation
-        control, as to the first mark (``MOMENT_CONTROL_ABOVE_MARK = False``: always). For a
-        rotation-controlled mark m the primary rotation is ramped (adaptive increments, other
-        dofs free, shortened to aim at ``AIM_MARGIN`` above m from the secant of the last two
-        states) until the reaction moment passes m; the state
-        is then released to the pure moment m exactly, starting from the interpolation between
-        the two states that bracket m when that is closer to equilibrium: the spatial moment on
-        the loaded body is ramped from the reaction that holds the crossing state (whose off-axis
-        components the prescribed rotation left) to m about the axis, every rotation dof loaded.
-        Coming down a stiffening moment-rotation curve, Newton approaches from the stiff side and
-        converges in a few iterations. Should that release fail, the rotation that gives m is
-        first approached by a secant (regula falsi) iteration on the bracket to a relative
-        ``tolerance`` and the release is repeated from there. The first rotation increment
-        towards the next mark comes from the chord stiffness across the last one (on a stiffening
-        curve it overestimates, so the next mark is usually crossed in one increment). Reported:
-        the converged increments below each mark (rotation- or moment-controlled) and the
-        pure-moment state at it.
+        moment, exactly. The algorithm (:class:`spinefem.loading.moment.MomentControl`):
+
+        1. *Rotation control to the first mark.* A disc is very soft about its reference state
+           (slack fibres: the neutral zone) and its tangent changes abruptly as fibres are
+           recruited, so Newton under a prescribed moment from rest overshoots and crawls, while
+           a prescribed rotation converges in a few iterations. The primary rotation is ramped
+           (adaptive increments, the other dofs free, each increment shortened to aim at
+           ``AIM_MARGIN`` above the mark from the secant of the last two states) until the
+           reaction moment passes the mark m.
+        2. *Release to the pure moment.* The spatial moment on the loaded vertebra is ramped from
+           the reaction that holds the crossing state (whose off-axis components the prescribed
+           rotation left) to m about the axis, every rotation dof loaded, starting from the
+           interpolation between the two states that bracket m when that is closer to
+           equilibrium. Coming down a stiffening moment-rotation curve, Newton approaches from
+           the stiff side. Should the release fail, the rotation that gives m is first approached
+           by regula falsi on the bracket to a relative ``tolerance`` and the release repeated.
+        3. *Moment control from mark to mark.* Each later mark is reached from the pure-moment
+           state of the mark below it, the moment about the axis ramped in adaptive increments
+           (a cut-back's converged increments are kept as states).
+        4. *Fallback.* Should a moment ramp fail, the path goes on from its last converged state
+           in rotation control, as to the first mark (``MOMENT_CONTROL_ABOVE_MARK = False`` in
+           :mod:`spinefem.loading.moment`: always).
+
+        The first rotation increment towards a mark comes from the chord stiffness across the
+        mark below (on a stiffening curve it overestimates, so the mark is usually crossed in one
+        increment). Reported: the converged increments below each mark (rotation- or
+        moment-controlled) and the pure-moment state at it.
 
         After each mark, :attr:`progress` holds what the rest of the ramp depends on besides the
         state (``direction``, ``moment_Nm``, ``mark_index``, ``step_rad``, ``theta_origin``); it is
@@ -604,259 +495,14 @@ class Segment:
         after a mark continues identically from the state saved there (:meth:`save_state`,
         :meth:`load_state`) with ``resume=progress``, skipping the marks up to it.
         """
-        from spinefem.errors import ConvergenceError
-
-        index, sign = primary_index(direction)
-        if peak_Nm <= 0:
-            raise InputError(f"--moment-Nm {peak_Nm:g} must be > 0")
-        targets = [m * float(peak_Nm) for m in sorted({float(m) for m in marks if 0 < m <= 1}
-                                                      | {1.0})]
-        self._free_all()
-        body = self.bodies[self.loaded_body]
-        solver = self.solver
-        k = 3 + index
-        max_rotation = np.radians(45.0)
-        states: list[State] = []
-
-        def theta() -> float:
-            return float(self.coupling.q_by_body[self.loaded_body][k])
-
-        def measured(rec) -> float:
-            return sign * float(rec.reaction_moments[self.loaded_body][index]) / 1000.0
-
-        def solve_to(value: float) -> Any:
-            """Prescribe theta_k = value from the current state (one adaptive ramp)."""
-            start = theta()
-            body.prescribe(k, start)
-            recs = solver.solve_path(lambda lam: body.prescribe(k, start + lam * (value - start)),
-                                     start=0.0, end=1.0, control="rotation",
-                                     initial_increment=1.0, max_increment=1.0)
-            return recs[-1]
-
-        def keep(rec, moment: float) -> None:
-            state = self._state(direction, rec, moment)
-            states.append(state)
-            self.states.append(state)
-            if callback is not None:
-                callback(state)
-
-        def about_axis(moment_Nm: float) -> np.ndarray:
-            """The spatial moment (N*mm) of ``moment_Nm`` about the direction's axis."""
-            M = np.zeros(3)
-            M[index] = sign * 1000.0 * moment_Nm
-            return M
-
-        def moment_load(M0: np.ndarray, M1: np.ndarray) -> Callable[[float], None]:
-            """The load path lam -> spatial moment M0 + lam (M1 - M0), every rotation dof loaded."""
-            def apply(lam: float) -> None:
-                M = M0 + lam * (M1 - M0)
-                for i in range(3):
-                    body.load(3 + i, float(M[i]))
-            return apply
-
-        def release(target: float, predictor: Any = None) -> Any:
-            """Ramp the spatial moment from the current reaction to ``target`` (N*m).
-
-            From the reaction that holds the current (rotation-controlled) state to the pure
-            moment about the axis, every rotation dof loaded; adaptive, so it can cut back.
-            ``predictor``: the change of z expected over the whole release (the first
-            increment's secant predictor).
-            """
-            apply = moment_load(self.coupling.reactions()[self.loaded_body][1].copy(),
-                                about_axis(target))
-            if predictor is not None and not closer_to_equilibrium(predictor, lambda: apply(1.0)):
-                predictor = None
-            apply(0.0)
-            recs = solver.solve_path(apply, start=0.0, end=1.0, control="moment",
-                                     initial_increment=1.0, max_increment=1.0,
-                                     first_predictor=None if predictor is None
-                                     else (predictor, 1.0))
-            return recs[-1]
-
-        def closer_to_equilibrium(dz: Any, load: Callable[[], None]) -> bool:
-            """Return whether z + dz is closer to equilibrium under ``load`` than z.
-
-            By the residual norms: an interpolation across a wide bracket can be farther from it
-            than the crossing state.
-            """
-            c = self.coupling
-            load()
-            c.refresh_constraints()
-            r = c.create_vector()
-            c.residual(solver.z, r)
-            here = r.norm()
-            z = solver.z.copy()
-            z.axpy(1.0, dz)
-            c.residual(z, r)
-            there = r.norm()
-            solver.restore()  # w back at the current state
-            return there < here
-
-        theta_origin = theta()
-        step = np.radians(0.5)
-        done = -np.inf
-        if resume is not None:
-            if resume.get("direction") != direction:
-                raise InputError(f"cannot resume {direction} from a state of "
-                                 f"{resume.get('direction')!r}")
-            theta_origin = float(resume["theta_origin"])
-            step = float(resume["step_rad"])
-            done = float(resume["moment_Nm"])
-
-        def moment_ramp(source: float, target: float) -> Any:
-            """Pure moment about the axis ramped from the mark ``source`` to ``target`` (N*m).
-
-            From the pure-moment equilibrium at ``source``, every rotation dof loaded; adaptive
-            (a cut-back's converged increments are kept as states). Raises ConvergenceError with
-            the state of the last converged increment kept.
-            """
-            apply = moment_load(about_axis(source), about_axis(target))
-
-            def between(rec) -> None:
-                if rec.load_factor < 1.0 - 1e-12:
-                    keep(rec, source + rec.load_factor * (target - source))
-
-            apply(0.0)
-            recs = solver.solve_path(apply, start=0.0, end=1.0, control="moment",
-                                     initial_increment=1.0, max_increment=1.0, callback=between)
-            return recs[-1]
-
-        def reached(rec, target: float) -> None:
-            """The mark ``target`` is reached at ``rec``: what a resume needs, then the state."""
-            self.progress = {"direction": direction, "moment_Nm": target,
-                             "mark_index": targets.index(target),
-                             "step_rad": float(step), "theta_origin": theta_origin}
-            keep(rec, target)
-
-        self.progress = {}
-        with self.timer(direction):
-            for target in targets:
-                if target <= done * (1 + 1e-12):
-                    continue
-                # the moment of the mark below this one (kept, or resumed from), if any
-                source = states[-1].load if states else done if np.isfinite(done) else None
-                if source is not None and MOMENT_CONTROL_ABOVE_MARK:
-                    try:
-                        rec = moment_ramp(source, target)
-                    except ConvergenceError as exc:
-                        # on from the last converged state in rotation control
-                        if self.comm.rank == 0:
-                            log.info("%s: moment control from %g to %g N*m failed (%s); "
-                                     "rotation control from %g N*m", direction, source, target,
-                                     exc, states[-1].load if states else source)
-                        self._free_rotations_except(k)
-                        solver.restore()
-                    else:
-                        reached(rec, target)
-                        continue
-                else:
-                    self._free_rotations_except(k)
-                base = theta()
-                body.prescribe(k, base)
-                # the moment at the base: the last mark's (kept, or resumed from), else zero
-                below: list[tuple[float, float]] = [(base, states[-1].load if states else
-                                                     done if np.isfinite(done) else 0.0)]
-                crossed: list[Any] = []
-                below_z = solver.z.copy()  # the state of below[-1]
-
-                def record(rec, target=target, below=below, crossed=crossed,
-                           below_z=below_z) -> None:
-                    m = measured(rec)
-                    if m < target:
-                        below.append((theta(), m))
-                        solver.z.copy(below_z)
-                        keep(rec, m)
-                    else:
-                        crossed.append((theta(), m))
-
-                remaining = sign * max_rotation - (base - theta_origin)
-                if sign * remaining <= 0:
-                    raise ConvergenceError(f"{direction}: the rotation reached 45 deg before "
-                                           f"{target:g} N*m")
-
-                def aim(lam, dlam, below=below, target=target, remaining=remaining) -> float:
-                    """The increment that should just cross the mark.
-
-                    From the secant of the last two states below it: on a stiffening curve the
-                    secant underestimates the stiffness ahead, so the mark is crossed, by
-                    little (a short release).
-                    """
-                    if len(below) < 2:
-                        return dlam
-                    (t1, m1), (t2, m2) = below[-2], below[-1]
-                    if m2 <= m1 or t1 == t2:
-                        return dlam
-                    need = (target * (1 + AIM_MARGIN) - m2) * abs(t2 - t1) / (m2 - m1)
-                    return need / abs(remaining)
-
-                solver.solve_path(lambda lam, base=base, remaining=remaining:
-                                  body.prescribe(k, base + lam * remaining),
-                                  start=0.0, end=1.0, control="rotation",
-                                  initial_increment=min(1.0, step / abs(remaining)),
-                                  callback=record, stop=lambda rec, crossed=crossed: bool(crossed),
-                                  limit_increment=aim)
-                if not crossed:
-                    raise ConvergenceError(f"{direction}: the rotation reached 45 deg before "
-                                           f"{target:g} N*m")
-                (ta, ma), (tb, mb) = below[-1], crossed[0]
-                # first rotation increment towards the next mark: the chord stiffness across
-                # this one, which on a stiffening curve overestimates the rotation still needed,
-                # so the next mark is usually crossed in one increment
-                following = [t for t in targets if t > target]
-                if following and mb > ma:
-                    chord = (mb - ma) / abs(tb - ta)
-                    step = float(np.clip((following[0] - target) / chord, np.radians(0.5),
-                                         np.radians(10.0)))
-                else:
-                    step = max(np.radians(0.5), abs(tb - ta))
-                # the mark's state is close to the interpolation between the states that bracket
-                # it: the release starts from there (Newton then needs a few corrections)
-                dz = below_z.copy()
-                dz.axpy(-1.0, solver.z)
-                dz.scale((mb - target) / (mb - ma) if mb > ma else 0.0)
-                below_z.destroy()
-                try:
-                    # down from the crossing: on a stiffening curve Newton approaches the
-                    # target from the stiff side
-                    rec = release(target, dz)
-                except ConvergenceError as exc:
-                    # back to the crossing state under rotation control, then bracket closer
-                    if self.comm.rank == 0:
-                        log.info("%s: release to %g N*m from %g N*m failed (%s); regula falsi",
-                                 direction, target, mb, exc)
-                    body.prescribe(k, tb)
-                    self._free_rotations_except(k)
-                    solver.restore()
-                    for _ in range(12):
-                        if abs(mb - target) <= tolerance * target or abs(tb - ta) < 1e-12:
-                            break
-                        t_new = ta + (target - ma) * (tb - ta) / (mb - ma)
-                        m_new = measured(solve_to(t_new))
-                        if m_new < target:
-                            ta, ma = t_new, m_new
-                        else:
-                            tb, mb = t_new, m_new
-                        if abs(m_new - target) <= tolerance * target:
-                            break
-                    rec = release(target)
-                reached(rec, target)
-        return states
+        control = loading.MomentControl(self, direction, peak_Nm, marks, callback, tolerance,
+                                        resume)
+        return control.run()
 
     def rotation(self, direction: str, peak_deg: float, marks: Sequence[float] = (1.0,),
                  callback: Callable[[State], None] | None = None) -> list[State]:
         """Prescribed primary rotation (deg) of the loaded vertebra, other dofs free."""
-        index, sign = primary_index(direction)
-        if peak_deg <= 0:
-            raise InputError(f"rotation {peak_deg:g} deg must be > 0")
-        self._free_all()
-        body = self.bodies[self.loaded_body]
-        start = float(self.coupling.q_by_body[self.loaded_body][3 + index])
-        peak = sign * np.radians(float(peak_deg))
-
-        def apply(lam: float) -> None:
-            body.prescribe(3 + index, start + lam * peak)
-
-        return self._run(direction, apply, marks, float(peak_deg), callback)
+        return loading.rotation(self, direction, peak_deg, marks, callback)
 
     def compression(self, force_N: float, follower: bool = True,
                     marks: Sequence[float] = (1.0,),
@@ -870,26 +516,4 @@ class Segment:
         (:meth:`save_state`, :meth:`load_state`) with ``resume`` = that ``progress`` plus the
         ``load_factor`` of the saved state: the marks up to it are skipped.
         """
-        if force_N < 0:
-            raise InputError(f"--force-N {force_N:g} must be >= 0")
-        self._free_all()
-        body = self.bodies[self.loaded_body]
-        base = [f.magnitude for f in self.followers]
-        start = 0.0
-        if resume is not None:
-            if resume.get("step") != "compression":
-                raise InputError(f"cannot resume a compression from a state of "
-                                 f"{resume.get('step')!r}")
-            base = [float(b) for b in resume["base_N"]]
-            start = float(resume["load_factor"])
-        dead = body.force.copy()
-        self.progress = {"step": "compression", "base_N": list(base)}
-
-        def apply(lam: float) -> None:
-            if follower:
-                for f, b in zip(self.followers, base, strict=True):
-                    f.magnitude = b + lam * force_N
-            else:
-                body.load("uz", dead[2] - lam * force_N)
-
-        return self._run("compression", apply, marks, float(force_N), callback, start=start)
+        return loading.compression(self, force_N, follower, marks, callback, resume)

@@ -1,0 +1,125 @@
+"""The converged state of a segment: in memory (checkpoint, restore) and on disk (save, load).
+
+In memory a checkpoint is a copy of the solver's reduced unknowns z: enough to return to a state
+of the same load path (the body dof modes and loads are the caller's).
+
+On disk a state is a directory with one ``rank{r}of{n}.npz`` per rank, holding that rank's part
+of z in this distribution plus everything the next increment depends on:
+
+==================  ===========================================================================
+``z``               the rank's reduced unknowns
+``bodies``          the body names, sorted
+``modes``           the dof modes of each body (``fixed``, ``free``, ``prescribed``, ``loaded``)
+``values``          the dof values of each body (prescribed mm/rad, loads N/N*mm)
+``alpha``           the constraint scale of the coupling
+``swelling``        the nucleus swelling dT (degC)
+``neutral_levels``  the levels, sorted; ``neutral``: their neutral relative rotations (3x3)
+``load_factor``     the solver's load factor
+``dofs``            the global number of unknowns (checks that the state fits the model)
+``followers``       the follower-force magnitudes (N); states without it leave them unchanged
+==================  ===========================================================================
+
+A file is written under a temporary name, then renamed, so a killed run leaves either the old
+state or the new one. A state can be loaded only by a model of the same configuration on the
+same number of ranks.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from mpi4py import MPI
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from spinefem.segment import Segment
+
+__all__ = ["checkpoint", "load_state", "restore", "save_state"]
+
+
+def checkpoint(seg: Segment) -> Any:
+    """A copy of the current converged state (reduced unknowns z), for :func:`restore`."""
+    return seg.solver.z.copy()
+
+
+def restore(seg: Segment, saved: Any) -> None:
+    """Return ``seg`` to a state taken by :func:`checkpoint` (collective)."""
+    saved.copy(seg.solver.z)
+    seg.solver.restore()
+    seg.solver.load_factor = 0.0
+
+
+def _rank_file(seg: Segment) -> str:
+    return f"rank{seg.comm.rank}of{seg.comm.size}.npz"
+
+
+def save_state(seg: Segment, directory: str | Path) -> None:
+    """Write the converged state of ``seg`` to ``directory`` for :func:`load_state` (collective)."""
+    directory = Path(directory)
+    if seg.comm.rank == 0:
+        directory.mkdir(parents=True, exist_ok=True)
+    seg.comm.barrier()
+    names = sorted(seg.bodies)
+    data = {
+        "z": seg.solver.z.getArray(readonly=True).copy(),
+        "modes": np.array([[str(m) for m in seg.bodies[n].modes] for n in names]),
+        "values": np.array([seg.bodies[n].values for n in names]),
+        "bodies": np.array(names),
+        "alpha": seg.coupling.constraint_scale,
+        "swelling": np.array(float(seg.formulation.swelling.value)),
+        "neutral_levels": np.array(sorted(seg.neutral)),
+        "neutral": np.array([seg.neutral[lv] for lv in sorted(seg.neutral)]),
+        "load_factor": np.array(seg.solver.load_factor),
+        "dofs": np.array(seg.dofs),
+        "followers": np.array([f.magnitude for f in seg.followers], dtype=float),
+    }
+    name = _rank_file(seg)
+    tmp = directory / f".{name}.tmp.npz"
+    np.savez(tmp, **data)
+    tmp.replace(directory / name)
+    seg.comm.barrier()
+
+
+def _read(seg: Segment, path: Path) -> dict[str, Any] | None:
+    """The arrays of this rank's file, or None if there is none or it does not fit ``seg``."""
+    if not path.exists():
+        return None
+    try:
+        data = dict(np.load(path))
+        fits = (int(data["dofs"]) == seg.dofs
+                and data["z"].size == seg.solver.z.getLocalSize()
+                and sorted(seg.bodies) == list(data["bodies"]))
+    except (OSError, ValueError, KeyError):
+        return None
+    return data if fits else None
+
+
+def load_state(seg: Segment, directory: str | Path) -> bool:
+    """Load a state written by :func:`save_state` into ``seg`` (collective).
+
+    Returns False, the model unchanged, if there is none for this number of ranks or it does not
+    fit this model (on any rank).
+    """
+    data = _read(seg, Path(directory) / _rank_file(seg))
+    if not seg.comm.allreduce(data is not None, op=MPI.LAND):
+        return False
+    assert data is not None
+    seg.solver.z.getArray()[:] = data["z"]
+    for name, modes, values in zip(data["bodies"], data["modes"], data["values"], strict=True):
+        body = seg.bodies[str(name)]
+        for k, (m, v) in enumerate(zip(modes, values, strict=True)):
+            body.set_dof(k, str(m), float(v))
+    seg.coupling.set_constraint_scale(data["alpha"])
+    seg.formulation.swelling.value = float(data["swelling"])
+    followers = np.atleast_1d(data.get("followers", np.zeros(0)))
+    if followers.size == len(seg.followers):
+        for f, magnitude in zip(seg.followers, followers, strict=True):
+            f.magnitude = float(magnitude)
+    seg.neutral = {str(lv): np.asarray(R) for lv, R in
+                   zip(data["neutral_levels"], data["neutral"], strict=True)}
+    seg.coupling.refresh_constraints()
+    seg.solver.restore()
+    seg.solver.load_factor = float(data["load_factor"])
+    return True
