@@ -40,17 +40,18 @@ predictor: the prescribed-dof residual alpha_k (z_k - value_k) drives the whole 
 tangent. The first increment of a path uses the tangent predictor, unless the caller knows a
 secant (``solve_path(first_predictor=...)``).
 
-Moment control through the neutral zone (:meth:`NewtonSolver.solve_moment`): the reference state
-of a disc is very soft, and a moment applied from rest overshoots (the full Newton step predicts
-large shear translations; the line search then creeps). So the rotation is prescribed first
-(rotation control, robust where the stiffness is near zero) until the reaction reaches a fraction
-of the target moment, then the dof is switched to a load ramped from that reaction to the target.
+A load path is any function of lambda that sets body dof modes and values: a prescribed rotation
+(rotation control), a moment on a loaded dof (moment control), or a switch from one to the other
+between paths (a dof prescribed on one path and loaded with its reaction on the next starts from
+the same equilibrium). How a segment combines them to pass the soft neutral zone of a disc under
+a pure moment is :mod:`spinefem.loading.moment`.
 
 Typical use::
 
     solver = NewtonSolver(coupling, SolverParameters())
     solver.solve_path(lambda lam: L4.prescribe("ry", radians(10) * lam))   # rotation control
-    solver.solve_moment(L4, "ry", 10e3)                                    # moment control
+    M0 = coupling.reactions()["L4"][1][1]                                  # the reaction, N*mm
+    solver.solve_path(lambda lam: L4.load("ry", M0 + lam * (10e3 - M0)), start=0.0)  # moment
     solver.records[-1].reaction_moments["S1"]
 """
 
@@ -70,8 +71,6 @@ import numpy as np
 from dolfinx.common import Timer, timing
 
 from spinefem.errors import ConvergenceError, InputError
-from spinefem.mechanics import kinematics as kin
-from spinefem.mechanics.bodies import DOF_NAMES, DofMode, RigidBody, dof_index
 from spinefem.mechanics.coupling import RigidCoupling
 from spinefem.parameters import param
 
@@ -421,6 +420,36 @@ class NewtonSolver:
         """Put w and the body state back to the last converged z."""
         self.coupling.residual(self.z, self._r)
 
+    def _attempt(self, z_try: PETSc.Vec, lam_try: float, step: float,
+                 secant: tuple[PETSc.Vec, float] | None,
+                 line_searches: list[str]) -> tuple[bool, int, str]:
+        """Solve the increment to ``lam_try`` (load applied) into ``z_try``.
+
+        From the predictor (``secant = (dz, dlam)`` of the previous increment, scaled to
+        ``step``, with the ``secant`` predictor); each line search in turn until one converges,
+        the state restored between them. Returns (converged, iterations, reason name).
+        """
+        p = self.parameters
+        ok, its, reason = False, 0, ""
+        try:
+            for attempt, line_search in enumerate(line_searches):
+                if attempt:
+                    self._info("increment lambda=%.5g (d=%.3g) failed (%s after %d "
+                               "iterations); again with line search %s", lam_try, step,
+                               reason, its, line_search)
+                    self.restore()
+                self.z.copy(z_try)
+                if p.predictor == "secant" and secant is not None:
+                    z_try.axpy(step / secant[1], secant[0])
+                self.snes.getLineSearch().setType(line_search)
+                ok, its, reason = self.solve_increment(z_try)
+                self.total_iterations += its
+                if ok:
+                    break
+        finally:
+            self.snes.getLineSearch().setType(p.line_search)
+        return ok, its, reason
+
     # ------------------------------------------------------------------ load path
     def solve_path(self, apply_load: Callable[[float], None], *, end: float = 1.0,
                    start: float | None = None,
@@ -468,24 +497,8 @@ class NewtonSolver:
             step = lam_try - self.load_factor
             apply_load(lam_try)
             c.refresh_constraints()
-            ok, its, reason = False, 0, ""
-            try:
-                for attempt, line_search in enumerate(line_searches):
-                    if attempt:
-                        self._info("increment lambda=%.5g (d=%.3g) failed (%s after %d "
-                                   "iterations); again with line search %s", lam_try, step,
-                                   reason, its, line_search)
-                        self.restore()
-                    self.z.copy(z_try)
-                    if p.predictor == "secant" and dz_prev is not None:
-                        z_try.axpy(step / dlam_prev, dz_prev)
-                    self.snes.getLineSearch().setType(line_search)
-                    ok, its, reason = self.solve_increment(z_try)
-                    self.total_iterations += its
-                    if ok:
-                        break
-            finally:
-                self.snes.getLineSearch().setType(p.line_search)
+            secant = None if dz_prev is None else (dz_prev, dlam_prev)
+            ok, its, reason = self._attempt(z_try, lam_try, step, secant, line_searches)
             if ok:
                 c.residual(z_try, self._r)  # outputs at exactly the converged state
                 if dz_prev is None:
@@ -524,67 +537,6 @@ class NewtonSolver:
         z_try.destroy()
         return out
 
-    def solve_moment(self, body: RigidBody, dof: int | str, target: float, *,
-                     switch_fraction: float = 0.3, rotation_increment: float = np.radians(0.5),
-                     max_rotation: float = np.radians(45.0),
-                     callback: Callable[[IncrementRecord], None] | None = None
-                     ) -> list[IncrementRecord]:
-        """Moment control of one rotation dof of ``body`` to ``target`` (N*mm, spatial).
-
-        The reference state of a disc is very soft (slack fibres), so a moment applied from rest
-        overshoots. Phase 1 (records labelled "rotation") therefore prescribes the rotation
-        theta_k, ramped from its current value towards sign(target) * max_rotation (first
-        increment ``rotation_increment``, rad), with every other dof as set by the caller, until
-        the reaction r_b,k reaches ``switch_fraction * |target|``. Phase 2 ("moment") loads the
-        dof with the spatial moment component M_k, ramped from that reaction to ``target``.
-        ``switch_fraction = 0`` skips phase 1 (the ramp then starts from the current moment: the
-        reaction if the dof is prescribed, its load if loaded, 0 if free). Raises
-        ConvergenceError if the rotation reaches max_rotation first or a phase fails below
-        min_increment.
-        """
-        k = dof_index(dof)
-        if k < 3:
-            raise InputError(f"solve_moment needs a rotation dof (rx, ry, rz), got {dof!r}")
-        if not 0.0 <= switch_fraction < 1.0:
-            raise InputError(f"switch_fraction = {switch_fraction} is outside [0, 1)")
-        if target == 0.0:
-            raise InputError("solve_moment: target moment is 0; use solve_path to unload")
-        c = self.coupling
-        sign = float(np.sign(target))
-        out: list[IncrementRecord] = []
-        if switch_fraction > 0.0:
-            theta0 = c.q_by_body[body.name][k]
-            span = sign * max_rotation
-
-            def rotate(lam: float) -> None:
-                body.prescribe(k, theta0 + lam * span)
-
-            def reached(rec: IncrementRecord) -> bool:
-                return sign * rec.generalized_residuals[body.name][k] >= \
-                    switch_fraction * abs(target)
-
-            out += self.solve_path(rotate, start=0.0, callback=callback, stop=reached,
-                                   control="rotation",
-                                   initial_increment=rotation_increment / max_rotation)
-            if not reached(out[-1]):
-                raise ConvergenceError(
-                    f"solve_moment: {body.name} {DOF_NAMES[k]} reached max_rotation = "
-                    f"{np.degrees(max_rotation):.3g} deg before the moment "
-                    f"{switch_fraction:.2g} * {target:.6g} N*mm")
-        # start the moment ramp from the moment that holds the current state
-        if body.modes[k] == DofMode.LOADED:
-            M0 = body.values[k]
-        elif body.constrained[k]:
-            M0 = c.reactions()[body.name][1][k - 3]
-        else:
-            M0 = 0.0
-
-        def load(lam: float) -> None:
-            body.load(k, M0 + lam * (target - M0))
-
-        out += self.solve_path(load, start=0.0, callback=callback, control="moment")
-        return out
-
     def timings(self) -> dict[str, float]:
         """Wall time (s, this rank, cumulative over the process) of the phases.
 
@@ -608,15 +560,4 @@ class NewtonSolver:
         return out
 
 
-def rotation_angle_deg(theta: np.ndarray) -> float:
-    """Rotation angle |theta| in degrees."""
-    return float(np.degrees(np.linalg.norm(theta)))
-
-
-def relative_rotation(theta_cranial: np.ndarray, theta_caudal: np.ndarray) -> np.ndarray:
-    """Rotation vector of R_caudal^T R_cranial, the cranial body's rotation in the caudal frame."""
-    return kin.rotation_vector(kin.rotation_matrix(theta_caudal).T @
-                               kin.rotation_matrix(theta_cranial))
-
-
-__all__ = ["IncrementRecord", "NewtonSolver", "SolverParameters", "relative_rotation"]
+__all__ = ["IncrementRecord", "NewtonSolver", "SolverParameters"]

@@ -48,7 +48,9 @@ def test_l4l5_disc_flexion_rotation_then_moment_control(comm):
     M4 = recs[-1].reaction_moments["L4"][1]
     assert 300.0 < M4 < 1500.0  # N*mm at 4 deg of flexion, disc alone
     # then moment control on to twice that moment, from the rotation-controlled state
-    recs = solver.solve_moment(L4, "ry", 2 * M4, switch_fraction=0.0)
+    M0 = c.reactions()["L4"][1][1]  # the reaction that holds the state: the same equilibrium
+    recs = solver.solve_path(lambda lam: L4.load("ry", M0 + lam * (2 * M4 - M0)), start=0.0,
+                             control="moment")
     last = recs[-1]
     assert max(r.iterations for r in recs) <= 6
     assert np.degrees(last.rotations["L4"][1]) > 4.0

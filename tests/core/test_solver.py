@@ -60,7 +60,27 @@ def test_unreachable_load_raises_and_keeps_last_converged_state(comm):
     assert np.linalg.norm(c.body_residuals()["L5"]) < 1e-6
 
 
-def test_solve_moment_through_the_neutral_zone_matches_direct_moment_control(comm):
+def _rotation_then_moment(solver, c, top, target, fraction):
+    """ry of ``top`` prescribed until its reaction reaches ``fraction * target`` (rotation
+    control), then loaded with a moment ramped from the reaction to ``target`` (moment control)."""
+    span = np.radians(45.0)
+
+    def switch_now(rec):
+        return rec.generalized_residuals[top.name][4] >= fraction * target
+
+    recs = solver.solve_path(lambda lam: top.prescribe("ry", lam * span), start=0.0,
+                             stop=switch_now, control="rotation",
+                             initial_increment=np.radians(1.0) / span)
+    assert switch_now(recs[-1])
+    M0 = c.reactions()[top.name][1][1]  # the spatial moment that holds the state, N*mm
+    return recs + solver.solve_path(lambda lam: top.load("ry", M0 + lam * (target - M0)),
+                                    start=0.0, control="moment")
+
+
+def test_rotation_control_then_a_moment_from_its_reaction_matches_direct_moment_control(comm):
+    """Through the neutral zone: the rotation prescribed until the reaction reaches a fraction of
+    the target, then the dof loaded with a moment ramped from that reaction (a new path from the
+    same equilibrium) reaches the state of direct moment control."""
     from spinefem.mechanics.bodies import FollowerForce
 
     results = []
@@ -77,8 +97,7 @@ def test_solve_moment_through_the_neutral_zone_matches_direct_moment_control(com
         if mode == "direct":
             recs = solver.solve_path(lambda lam, top=b["L4"]: top.load("ry", 1.5 * lam))
         else:
-            recs = solver.solve_moment(b["L4"], "ry", 1.5, switch_fraction=0.4,
-                                       rotation_increment=np.radians(1.0))
+            recs = _rotation_then_moment(solver, c, b["L4"], target=1.5, fraction=0.4)
             controls = [r.control for r in recs]
             assert controls[0] == "rotation" and controls[-1] == "moment"
             switch = recs[controls.index("moment") - 1]  # last rotation-controlled increment
