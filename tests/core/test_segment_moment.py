@@ -114,6 +114,30 @@ def test_a_failed_moment_control_goes_on_in_rotation_control(uninterrupted, comm
                                rtol=0, atol=1e-6)
 
 
+def test_rotation_control_to_every_mark_reaches_the_same_equilibria(uninterrupted, comm,
+                                                                     monkeypatch):
+    """With MOMENT_CONTROL_ABOVE_MARK off, every mark is reached by a rotation ramp across it
+    and a release: the same pure-moment states, and no moment ramp between the marks."""
+    from spinefem.loading import moment
+
+    monkeypatch.setattr(moment, "MOMENT_CONTROL_ABOVE_MARK", False)
+    seg = _segment(comm)
+    seg.swell()
+    n = len(seg.solver.records)
+    states = seg.moment("lateral_bending_left", 2.5, marks=MARKS)
+    controls = [r.control for r in seg.solver.records[n:]]
+    # after the release of 1 N*m, 2.5 N*m is approached in rotation control again
+    first_moment = controls.index("moment")
+    assert "rotation" in controls[first_moment:] and controls[-1] == "moment"
+    marks = [s for s in states if s.load in (1.0, 2.5)]
+    ref = [s for s in uninterrupted if s.load in (1.0, 2.5)]
+    assert [s.load for s in marks] == [1.0, 2.5]
+    for a, b in zip(marks, ref, strict=True):
+        np.testing.assert_allclose(a.applied_moment_Nm, [-a.load, 0.0, 0.0], atol=1e-8)
+        np.testing.assert_allclose(a.level_rotation_deg["L4-L5"], b.level_rotation_deg["L4-L5"],
+                                   rtol=0, atol=1e-6)
+
+
 def test_load_state_refuses_another_model(comm, mpi_tmp_path):
     seg = _segment(comm)
     seg.swell()
