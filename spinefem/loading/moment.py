@@ -132,7 +132,7 @@ class MomentControl:
     def __init__(self, seg: Segment, direction: str, peak_Nm: float,
                  marks: Sequence[float] = (1.0,),
                  callback: Callable[[State], None] | None = None,
-                 tolerance: float = 0.02, resume: dict[str, float] | None = None) -> None:
+                 tolerance: float = 0.02, resume: dict[str, Any] | None = None) -> None:
         self.index, self.sign = primary_index(direction)
         if peak_Nm <= 0:
             raise InputError(f"--moment-Nm {peak_Nm:g} must be > 0")
