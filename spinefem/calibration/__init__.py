@@ -1,1 +1,44 @@
-"""The step-wise calibration of the model against ROM curves and disc pressures."""
+"""The step-wise calibration of the L4-L5 model to range-of-motion curves and disc pressures.
+
+Modules, in the order of one evaluation:
+
+- :mod:`.parameters`: the free parameters of each stage (:class:`Parameter`) and how a parameter
+  vector sets the configuration;
+- :mod:`.data`: the targets of each stage (:class:`StageData`);
+- :mod:`.forward`: the forward model, the cases of one evaluation run on the rank groups;
+- :mod:`.objective`: the stage objective from the relative errors;
+- :mod:`.optimiser`: :class:`Calibration`, the stages in order, Nelder-Mead within a budget,
+  coarse to fine by output space mapping;
+- :mod:`.store`: the stored evaluations and their replay on ``--resume``;
+- :mod:`.overlay`: ``calibrated.toml`` and ``config.toml``, and their installation;
+- :mod:`.report`: ``report.md`` and the figures of each stage;
+- :mod:`.run`: ``spinefem calibrate`` from its options to its output directory.
+
+The targets and tolerances the report checks are those of :mod:`spinefem.validation.acceptance`.
+"""
+
+from .data import PRESSURE_CASES, StageData, collect_data
+from .forward import cases_of, computed_direction, evaluate_cases
+from .objective import NORMS, extrapolated_rotation_at, objective
+from .optimiser import Calibration, StageResult
+from .overlay import config_text, install, overlay_text, provenance_texts, write_overlay
+from .parameters import (
+                         FACET_LABELS,
+                         LIGAMENT_OF_STAGE,
+                         Parameter,
+                         config_set,
+                         config_values,
+                         config_with,
+                         stage_parameters,
+)
+from .report import mesh_label, write_report
+from .run import run_calibration, write_outputs
+from .store import EvaluationStore, evaluation_key
+
+__all__ = ["FACET_LABELS", "LIGAMENT_OF_STAGE", "NORMS", "PRESSURE_CASES", "Calibration",
+           "EvaluationStore", "Parameter", "StageData", "StageResult", "cases_of",
+           "collect_data", "computed_direction", "config_set", "config_text", "config_values",
+           "config_with", "evaluate_cases", "evaluation_key", "extrapolated_rotation_at",
+           "install", "mesh_label", "objective", "overlay_text", "provenance_texts",
+           "run_calibration", "stage_parameters", "write_outputs", "write_overlay",
+           "write_report"]

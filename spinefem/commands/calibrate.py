@@ -98,7 +98,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the calibration."""
-    from spinefem.calibration.stages import run_calibration
+    from spinefem.calibration import run_calibration
     from spinefem.errors import InputError
 
     for stage in args.stages:

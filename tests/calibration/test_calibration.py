@@ -15,10 +15,12 @@ from mpi4py import MPI
 import pytest
 
 import spinefem  # noqa: F401  (orders the FEniCSx stack)
-from spinefem.calibration import stages as cal
+from spinefem import calibration as cal
 from spinefem.config import calibrated_overlay, config_to_dict, load_config, parse_config
 from spinefem.errors import InputError
+from spinefem.forms.sectors import Sector
 from spinefem.io.experiments import load_rom_csv
+from spinefem.names import STAGES
 
 COARSE = Path(__file__).resolve().parents[1] / "data" / "coarse.toml"
 
@@ -83,7 +85,7 @@ def test_parameter_unit_mapping_round_trips_and_clips():
 
 
 def test_each_stage_varies_only_its_structure():
-    names = {s: [p.name for p in cal.stage_parameters(s)] for s in cal.STAGES}
+    names = {s: [p.name for p in cal.stage_parameters(s)] for s in STAGES}
     assert names["annulus_only"] == ["annulus.a1_scale", "annulus.a2_scale"]
     assert names["disc"] == ["swelling.dT"]
     assert names["facets"] == [f"facets.l4_l5.{k}" for k in cal.FACET_LABELS]
@@ -168,11 +170,11 @@ def test_config_with_scales_every_sector_and_validates():
     base = load_config(COARSE, calibrated=False)
     params = cal.stage_parameters("annulus_only")
     cfg = cal.config_with(base, params, [2.0, 0.5])
-    for s in cal.SECTORS:
-        assert cfg.materials.annulus.sectors[s].a1 == pytest.approx(
-            2.0 * base.materials.annulus.sectors[s].a1)
-        assert cfg.materials.annulus.sectors[s].a2 == pytest.approx(
-            0.5 * base.materials.annulus.sectors[s].a2)
+    for s in Sector:
+        assert cfg.materials.annulus.sectors[s.value].a1 == pytest.approx(
+            2.0 * base.materials.annulus.sectors[s.value].a1)
+        assert cfg.materials.annulus.sectors[s.value].a2 == pytest.approx(
+            0.5 * base.materials.annulus.sectors[s.value].a2)
     assert cfg.materials.annulus.c1 == base.materials.annulus.c1
     (dT,) = cal.stage_parameters("disc")
     with pytest.raises(InputError, match=r"swelling\.dT"):
@@ -180,9 +182,49 @@ def test_config_with_scales_every_sector_and_validates():
 
 
 def test_rotation_interpolated_and_extrapolated():
-    assert cal._rotation_at([1.0, 2.0], [2.0, 3.0], 1.5) == pytest.approx(2.5)
-    assert cal._rotation_at([1.0, 2.0], [2.0, 3.0], 0.5) == pytest.approx(1.0)
-    assert cal._rotation_at([1.0, 2.0], [2.0, 3.0], 4.0) == pytest.approx(5.0)
+    assert cal.extrapolated_rotation_at([1.0, 2.0], [2.0, 3.0], 1.5) == pytest.approx(2.5)
+    assert cal.extrapolated_rotation_at([1.0, 2.0], [2.0, 3.0], 0.5) == pytest.approx(1.0)
+    assert cal.extrapolated_rotation_at([1.0, 2.0], [2.0, 3.0], 4.0) == pytest.approx(5.0)
+
+
+def test_one_side_takes_the_right_side_from_the_left():
+    from spinefem.io.experiments import DIRECTIONS, RomPoint
+
+    assert cal.computed_direction("lateral_bending_right", True) == "lateral_bending_left"
+    assert cal.computed_direction("axial_rotation_right", True) == "axial_rotation_left"
+    for d in DIRECTIONS:
+        assert cal.computed_direction(d, False) == d
+        if not d.endswith("_right"):
+            assert cal.computed_direction(d, True) == d
+    points = tuple(RomPoint("L4-L5", d, "intact", 10.0, 5.0, "test")
+                   for d in ("axial_rotation_left", "axial_rotation_right", "flexion"))
+    data = cal.StageData("intact", points)
+    assert cal.cases_of(data, one_side=True) == [("rom", "flexion"),
+                                                 ("rom", "axial_rotation_left")]
+    assert len(cal.cases_of(data)) == 3
+
+
+def test_acceptance_checks_of_a_calibration_use_the_acceptance_table():
+    from spinefem.validation.acceptance import ROM_DISC, ROM_INTACT, calibration_checks
+
+    def rom(direction, moment, error):
+        return {"kind": "rom", "direction": direction, "moment_Nm": moment, "experiment": 5.0,
+                "model": 5.0 * (1 + error), "relative_error": error}
+
+    rows = {"disc": [rom("flexion", 5.0, 0.29), rom("extension", 5.0, -0.31),
+                     rom("flexion", 1.0, 0.0),
+                     {"kind": "pressure", "direction": "unloaded_lying_prone", "experiment": 0.1,
+                      "sd": None, "model": 0.21, "relative_error": 1.1},
+                     {"kind": "pressure", "direction": "compression", "experiment": 1.74,
+                      "sd": 0.52, "model": 1.5, "relative_error": -0.14}],
+            "intact": [rom("flexion", 10.0, -0.2), rom("flexion", 7.5, 0.0)]}
+    checks = calibration_checks(rows)
+    assert [c[2] for c in checks] == ["met", "NOT met", "NOT met", "met", "met"]
+    assert checks[0][0] == "disc flexion at 5 N*m within 30 % of 5 deg"
+    assert checks[2][0] == "unloaded_lying_prone in [0.05, 0.20] MPa"
+    assert checks[3][0] == "compression in [1.22, 2.26] MPa"
+    assert checks[4][0] == "intact flexion at 10 N*m within 20 % of 5 deg"
+    assert (ROM_DISC.tolerance, ROM_INTACT.tolerance) == (0.30, 0.20)
 
 
 def test_overlay_text_parses_with_provenance_for_every_value(tmp_path):

@@ -1,0 +1,175 @@
+"""The forward model of the calibration: the model values of one parameter vector.
+
+One evaluation runs independent cases: one per ROM direction of the stage's data and, with
+pressure targets, one pressure case. Each case builds (once per rank group and evaluation) the
+L4-L5 :class:`~spinefem.segment.Segment` of the stage, swells it, and starts from that swollen
+neutral state:
+
+- ``("rom", direction)``: rotation control to a limit well beyond the largest target rotation,
+  the reaction moment read out at each increment, stopped once the largest target moment is
+  reached. Rotation control converges in a few Newton iterations per increment; pure moment
+  control from the neutral state cuts back in the soft neutral zone.
+- ``("pressure", "")``: a 2000 N follower compression; the nucleus pressure at its end, and the
+  unloaded one after the swelling.
+
+With ``one_side`` the right side of lateral bending and axial rotation is taken from the left
+(the model is left-right symmetric: :func:`spinefem.mechanics.symmetry.mirror_direction`).
+
+The cases are dealt to fixed rank groups by :func:`spinefem.study.runner.run_cases`, so every
+evaluation is deterministic and gives the same numbers on any number of ranks.
+"""
+
+from __future__ import annotations
+
+import gc
+import logging
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from spinefem.errors import ConvergenceError
+from spinefem.io.experiments import DIRECTIONS, RomPoint
+from spinefem.mechanics.symmetry import mirror_direction
+from spinefem.validation.acceptance import LEVEL
+
+from .data import PRESSURE_CASES, StageData
+
+log = logging.getLogger(__name__)
+
+__all__ = ["RIGHT_SIDE", "cases_of", "computed_direction", "evaluate_cases"]
+
+#: The directions that ``one_side`` takes from their mirror image.
+RIGHT_SIDE = tuple(d for d in DIRECTIONS if d.endswith("_right"))
+
+
+class _Reached(Exception):
+    """Raised from a rotation-control callback once the largest target moment is reached."""
+
+
+def _max_rotation(points: Sequence[RomPoint]) -> float:
+    """Rotation-control limit (deg): well beyond the largest target rotation."""
+    return float(min(45.0, max(4.0, 1.6 * max(abs(p.rotation_deg) for p in points))))
+
+
+def computed_direction(direction: str, one_side: bool) -> str:
+    """The direction whose curve stands for ``direction`` (its left mirror with one_side)."""
+    return mirror_direction(direction) if one_side and direction in RIGHT_SIDE else direction
+
+
+def cases_of(data: StageData, one_side: bool = False) -> list[tuple[str, str]]:
+    """The independent cases of one evaluation: each ROM direction, then the pressures.
+
+    ``one_side``: the right side of lateral bending and axial rotation is taken from the left
+    (the model is left-right symmetric).
+    """
+    cases = [("rom", d) for d in dict.fromkeys(computed_direction(d, one_side)
+                                               for d in data.directions)]
+    if data.pressures:
+        cases.append(("pressure", ""))
+    return cases
+
+
+def _neutral_segment(config: Any, stage: str, comm: Any, cache: dict[str, Any]) -> Any:
+    """The swollen segment of ``cache`` (built and swollen on first use), at its neutral state."""
+    from spinefem.segment import Segment
+
+    if "segment" not in cache:
+        seg = Segment(config, segment=LEVEL, stage=stage, comm=comm)
+        cache["segment"] = seg
+        swell = seg.swell()
+        cache["unloaded"] = swell[-1].idp_MPa.get(LEVEL) if swell else None
+        cache["neutral"] = seg.checkpoint()
+    seg = cache["segment"]
+    seg.restore(cache["neutral"])
+    for f in seg.followers:
+        f.magnitude = 0.0
+    return seg
+
+
+def _rom_case(seg: Any, direction: str, data: StageData, increments: int,
+              out: dict[str, Any]) -> None:
+    """Rotation control in ``direction`` until the largest target moment (curve into ``out``)."""
+    from spinefem.names import primary_index
+
+    index, sign = primary_index(direction)
+    pts = [p for p in data.rom if p.direction == direction]
+    peak_m = max(p.moment_Nm for p in pts)
+    moments: list[float] = []
+    rotations: list[float] = []
+
+    def progress(state) -> None:
+        moments.append(sign * state.applied_moment_Nm[index])
+        rotations.append(sign * state.level_rotation_deg[LEVEL][index])
+        if moments[-1] >= peak_m:
+            raise _Reached
+
+    out.update(moment_Nm=moments, rotation_deg=rotations)
+    try:
+        seg.rotation(direction, _max_rotation(pts),
+                     marks=[i / increments for i in range(1, increments)],
+                     callback=progress)
+    except _Reached:
+        pass
+
+
+def _run_case(case: tuple[str, str], config: Any, stage: str, data: StageData,
+              increments: int, comm: Any, cache: dict[str, Any]) -> dict[str, Any]:
+    """One case on ``comm``: ("rom", direction) or ("pressure", "").
+
+    The model is built and swollen once per rank group and evaluation (``cache``); each case
+    starts from the swollen neutral state.
+    """
+    start = time.perf_counter()
+    kind, direction = case
+    out: dict[str, Any] = {"case": f"{kind}:{direction}" if direction else kind,
+                           "ok": True, "message": ""}
+    try:
+        seg = _neutral_segment(config, stage, comm, cache)
+        out["dofs"] = seg.dofs
+        out["unloaded_idp_MPa"] = cache["unloaded"]
+        its0 = seg.solver.total_iterations
+        if kind == "rom":
+            _rom_case(seg, direction, data, increments, out)
+        elif any(p.case == PRESSURE_CASES[0] for p in data.pressures):
+            states = seg.compression(2000.0, follower=True)
+            out["compression_idp_MPa"] = states[-1].idp_MPa.get(LEVEL)
+        out["newton_iterations"] = seg.solver.total_iterations - its0
+    except ConvergenceError as exc:
+        out.update(ok=False, message=str(exc).splitlines()[0])
+        log.warning("calibration case %s did not converge: %s", out["case"], out["message"])
+    out["seconds"] = time.perf_counter() - start
+    return out
+
+
+def evaluate_cases(config: Any, stage: str, data: StageData, increments: int = 16,
+                   comm: Any = None, one_side: bool = False) -> list[dict[str, Any]]:
+    """Run the cases of ``data`` for ``config`` on the rank groups (collective)."""
+    from mpi4py import MPI
+
+    from spinefem.study.runner import run_cases
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    world = comm.rank
+
+    caches: dict[int, dict[str, Any]] = {}
+
+    cases = cases_of(data, one_side)
+    # run_cases deals case i to group i % groups (one rank per group); a group drops its model
+    # (and its PETSc/MUMPS objects) after its last case of this evaluation
+    mine = cases[comm.rank::comm.size]
+
+    def work(case, sub):
+        cache = caches.setdefault(id(sub), {})
+        t0 = time.time()
+        res = _run_case(case, config, stage, data, increments, sub, cache)
+        res.update(world_rank=world, group_size=sub.size, started=t0, finished=time.time())
+        if case == mine[-1]:
+            cache.clear()
+            gc.collect()
+        return res
+
+    try:
+        return run_cases(cases, work, comm=comm)
+    finally:
+        caches.clear()
+        gc.collect()
