@@ -18,27 +18,27 @@ The targets and tolerances the report checks are those of :mod:`spinefem.validat
 """
 
 from .data import PRESSURE_CASES, StageData, collect_data
-from .forward import cases_of, computed_direction, evaluate_cases
+from .forward import ModelCache, cases_of, computed_direction, evaluate_cases, updated_in_place
 from .objective import NORMS, extrapolated_rotation_at, objective
 from .optimiser import Calibration, StageResult
 from .overlay import config_text, install, overlay_text, provenance_texts, write_overlay
 from .parameters import (
-                         FACET_LABELS,
-                         LIGAMENT_OF_STAGE,
-                         Parameter,
-                         config_set,
-                         config_values,
-                         config_with,
-                         stage_parameters,
+    FACET_LABELS,
+    LIGAMENT_OF_STAGE,
+    Parameter,
+    config_set,
+    config_values,
+    config_with,
+    stage_parameters,
 )
 from .report import mesh_label, write_report
 from .run import run_calibration, write_outputs
 from .store import EvaluationStore, evaluation_key
 
 __all__ = ["FACET_LABELS", "LIGAMENT_OF_STAGE", "NORMS", "PRESSURE_CASES", "Calibration",
-           "EvaluationStore", "Parameter", "StageData", "StageResult", "cases_of",
+           "EvaluationStore", "ModelCache", "Parameter", "StageData", "StageResult", "cases_of",
            "collect_data", "computed_direction", "config_set", "config_text", "config_values",
            "config_with", "evaluate_cases", "evaluation_key", "extrapolated_rotation_at",
            "install", "mesh_label", "objective", "overlay_text", "provenance_texts",
-           "run_calibration", "stage_parameters", "write_outputs", "write_overlay",
-           "write_report"]
+           "run_calibration", "stage_parameters", "updated_in_place", "write_outputs",
+           "write_overlay", "write_report"]

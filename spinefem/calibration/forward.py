@@ -17,6 +17,14 @@ With ``one_side`` the right side of lateral bending and axial rotation is taken 
 
 The cases are dealt to fixed rank groups by :func:`spinefem.study.runner.run_cases`, so every
 evaluation is deterministic and gives the same numbers on any number of ranks.
+
+A :class:`ModelCache` keeps a rank group's model from one evaluation to the next when the new
+configuration differs only in what the model takes in place (:func:`updated_in_place`): the
+annulus coefficients (:meth:`spinefem.forms.mixed.MixedFormulation.set_material`: Constants and
+the DG0 sector fields) and the swelling dT (read by :meth:`spinefem.segment.Segment.swell`). The
+kept model returns to its unloaded reference state, takes the new values and is swollen again;
+that gives the numbers of a new build. Any other difference (stage, mesh, ligament or facet
+laws) builds a new model.
 """
 
 from __future__ import annotations
@@ -36,7 +44,8 @@ from .data import PRESSURE_CASES, StageData
 
 log = logging.getLogger(__name__)
 
-__all__ = ["RIGHT_SIDE", "cases_of", "computed_direction", "evaluate_cases"]
+__all__ = ["RIGHT_SIDE", "ModelCache", "cases_of", "computed_direction", "evaluate_cases",
+           "updated_in_place"]
 
 #: The directions that ``one_side`` takes from their mirror image.
 RIGHT_SIDE = tuple(d for d in DIRECTIONS if d.endswith("_right"))
@@ -69,12 +78,82 @@ def cases_of(data: StageData, one_side: bool = False) -> list[tuple[str, str]]:
     return cases
 
 
-def _neutral_segment(config: Any, stage: str, comm: Any, cache: dict[str, Any]) -> Any:
-    """The swollen segment of ``cache`` (built and swollen on first use), at its neutral state."""
+def updated_in_place(key: str) -> bool:
+    """Whether a kept model takes a new value of the dotted configuration ``key`` in place."""
+    return (key.startswith("materials.annulus.sectors.")
+            or key in ("materials.annulus.c1", "materials.annulus.c3", "swelling.dT"))
+
+
+def _flat(config: Any) -> dict[str, str]:
+    """Dotted key -> repr of the value, of every value of a configuration."""
+    from spinefem.config import describe
+
+    return {key: repr(value) for key, value, _, _ in describe(config)}
+
+
+class ModelCache:
+    """The model of this rank's group, kept from one evaluation to the next (module docstring).
+
+    :meth:`segment` gives the model of a configuration and stage at its unloaded reference
+    state; :meth:`clear` drops it.
+    """
+
+    def __init__(self) -> None:
+        self._segment: Any = None
+        self._stage = ""
+        self._values: dict[str, str] = {}
+        self._reference: Any = None
+        #: models built and models updated in place
+        self.builds = 0
+        self.updates = 0
+
+    def _keeps(self, values: dict[str, str], stage: str) -> bool:
+        if self._segment is None or stage != self._stage or values.keys() != self._values.keys():
+            return False
+        return all(updated_in_place(k) for k, v in values.items() if v != self._values[k])
+
+    def segment(self, config: Any, stage: str, comm: Any) -> Any:
+        """The L4-L5 segment of ``stage`` for ``config`` on ``comm``, not yet swollen."""
+        from spinefem.segment import Segment
+
+        values = _flat(config)
+        if self._keeps(values, stage):
+            seg = self._segment
+            old = seg.config.materials.annulus
+            if old != config.materials.annulus:
+                seg.formulation.set_material(old, config.materials.annulus)
+            seg.config = config
+            seg.restore(self._reference)
+            for f in seg.followers:
+                f.magnitude = 0.0
+            self.updates += 1
+        else:
+            self.clear()
+            seg = Segment(config, segment=LEVEL, stage=stage, comm=comm)
+            self._reference = seg.checkpoint()
+            self.builds += 1
+        self._segment, self._stage, self._values = seg, stage, values
+        return seg
+
+    def clear(self) -> None:
+        """Drop the kept model (and its PETSc objects)."""
+        if self._segment is not None:
+            self._segment = self._reference = None
+            self._values = {}
+            gc.collect()
+
+
+def _neutral_segment(config: Any, stage: str, comm: Any, cache: dict[str, Any],
+                     models: ModelCache | None = None) -> Any:
+    """The swollen segment of ``cache`` (made and swollen on first use), at its neutral state.
+
+    The segment comes from ``models`` (kept or built) or, without, is built.
+    """
     from spinefem.segment import Segment
 
     if "segment" not in cache:
-        seg = Segment(config, segment=LEVEL, stage=stage, comm=comm)
+        seg = (models.segment(config, stage, comm) if models is not None
+               else Segment(config, segment=LEVEL, stage=stage, comm=comm))
         cache["segment"] = seg
         swell = seg.swell()
         cache["unloaded"] = swell[-1].idp_MPa.get(LEVEL) if swell else None
@@ -113,7 +192,8 @@ def _rom_case(seg: Any, direction: str, data: StageData, increments: int,
 
 
 def _run_case(case: tuple[str, str], config: Any, stage: str, data: StageData,
-              increments: int, comm: Any, cache: dict[str, Any]) -> dict[str, Any]:
+              increments: int, comm: Any, cache: dict[str, Any],
+              models: ModelCache | None = None) -> dict[str, Any]:
     """One case on ``comm``: ("rom", direction) or ("pressure", "").
 
     The model is built and swollen once per rank group and evaluation (``cache``); each case
@@ -124,7 +204,7 @@ def _run_case(case: tuple[str, str], config: Any, stage: str, data: StageData,
     out: dict[str, Any] = {"case": f"{kind}:{direction}" if direction else kind,
                            "ok": True, "message": ""}
     try:
-        seg = _neutral_segment(config, stage, comm, cache)
+        seg = _neutral_segment(config, stage, comm, cache, models)
         out["dofs"] = seg.dofs
         out["unloaded_idp_MPa"] = cache["unloaded"]
         its0 = seg.solver.total_iterations
@@ -142,8 +222,13 @@ def _run_case(case: tuple[str, str], config: Any, stage: str, data: StageData,
 
 
 def evaluate_cases(config: Any, stage: str, data: StageData, increments: int = 16,
-                   comm: Any = None, one_side: bool = False) -> list[dict[str, Any]]:
-    """Run the cases of ``data`` for ``config`` on the rank groups (collective)."""
+                   comm: Any = None, one_side: bool = False,
+                   models: ModelCache | None = None) -> list[dict[str, Any]]:
+    """Run the cases of ``data`` for ``config`` on the rank groups (collective).
+
+    ``models``: the model of this rank's group is taken from (and kept in) it; without, each
+    evaluation builds its own.
+    """
     from mpi4py import MPI
 
     from spinefem.study.runner import run_cases
@@ -154,14 +239,14 @@ def evaluate_cases(config: Any, stage: str, data: StageData, increments: int = 1
     caches: dict[int, dict[str, Any]] = {}
 
     cases = cases_of(data, one_side)
-    # run_cases deals case i to group i % groups (one rank per group); a group drops its model
-    # (and its PETSc/MUMPS objects) after its last case of this evaluation
+    # run_cases deals case i to group i % groups (one rank per group); after its last case of
+    # this evaluation a group drops the model it does not keep (and its PETSc/MUMPS objects)
     mine = cases[comm.rank::comm.size]
 
     def work(case, sub):
         cache = caches.setdefault(id(sub), {})
         t0 = time.time()
-        res = _run_case(case, config, stage, data, increments, sub, cache)
+        res = _run_case(case, config, stage, data, increments, sub, cache, models)
         res.update(world_rank=world, group_size=sub.size, started=t0, finished=time.time())
         if case == mine[-1]:
             cache.clear()

@@ -43,7 +43,7 @@ from spinefem.errors import InputError
 from spinefem.names import STAGES
 
 from .data import StageData
-from .forward import cases_of, evaluate_cases
+from .forward import ModelCache, cases_of, evaluate_cases
 from .objective import objective
 from .parameters import Parameter, config_with, stage_parameters
 from .store import EvaluationStore, evaluation_key
@@ -133,6 +133,11 @@ class Calibration:
             if s not in STAGES:
                 raise InputError(f"stage {s!r} is not one of {', '.join(STAGES)}")
         self.store = EvaluationStore(self.out)
+        #: the model kept between evaluations; one for the coarse and the fine configuration,
+        #: so that at most one model is alive
+        self.models = ModelCache()
+        if self.fine is not None:
+            self.fine.models = self.models
         self._evaluations = 0
         self._count = 0
         self.offsets: dict[str, list[float]] = {}
@@ -169,7 +174,7 @@ class Calibration:
         log.info("stage %s eval %d: %s", stage, self._count + 1,
                  ", ".join(f"{p.name}={v:.5g}" for p, v in zip(params, values, strict=True)))
         results = evaluate_cases(trial, stage, self.data[stage], self.increments,
-                                 one_side=self.one_side)
+                                 one_side=self.one_side, models=self.models)
         f, rows = self._objective(stage, results)
         rec = {"key": key, "stage": stage, "parameters": {p.name: float(v) for p, v in
                                                           zip(params, values, strict=True)},
@@ -249,7 +254,7 @@ class Calibration:
                  ", ".join(f"{p.name}={v:.5g}" for p, v in zip(params, best, strict=True)))
         if self.fine is None:
             return config_with(config, params, best), result
-        fx = self._space_mapping(stage, config, params, x0, best, history, fine_config)
+        fx = self._space_mapping(stage, config, params, x0, best, fine_config)
         return config_with(config, params, fx), result
 
     def _refine_count(self, stage: str) -> int:
@@ -258,8 +263,8 @@ class Calibration:
                 else int(self.refine.get(stage, self.refine.get("*", 2))))
 
     def _space_mapping(self, stage: str, config: Any, params: list[Parameter],
-                       x0: Sequence[float], best: list[float], history: History,
-                       fine_config: Any) -> list[float]:
+                       x0: Sequence[float], best: list[float], fine_config: Any
+                       ) -> list[float]:
         """The fine evaluations of ``stage`` from the coarse optimum ``best`` (see fit_stage).
 
         Appends the stage result to :attr:`fine`, sets the fine configuration of the best fine
@@ -288,7 +293,6 @@ class Calibration:
             log.info("stage %s: space mapping offsets (fine - coarse): %s", stage,
                      " ".join(f"{o:+.3g}" for o in self.offsets[stage]))
             hist, _ = self._minimize(stage, config, params, x, max(self.budget // 2, 2), 0.05)
-            history += hist
             x = min(hist, key=lambda h: h[0])[1]
         ff, fx, fkey = min(fine_hist, key=lambda h: h[0])
         fine.results.append(StageResult(
@@ -337,6 +341,12 @@ class Calibration:
 
     def run(self) -> Any:
         """Run the stages in order; returns the calibrated configuration (collective)."""
+        try:
+            return self._run()
+        finally:
+            self.models.clear()
+
+    def _run(self) -> Any:
         config = self.config
         fine_config = self.fine.config if self.fine is not None else None
         pending: list[Parameter] = []

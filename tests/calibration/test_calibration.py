@@ -204,6 +204,17 @@ def test_one_side_takes_the_right_side_from_the_left():
     assert len(cal.cases_of(data)) == 3
 
 
+def test_only_annulus_coefficients_and_swelling_are_taken_in_place():
+    keys = {p.name: p.keys for s in STAGES
+            for p in cal.stage_parameters(s, sector_factors=True, facet_gaps=True, matrix=True)}
+    in_place = {name for name, ks in keys.items() if all(cal.updated_in_place(k) for k in ks)}
+    assert in_place == {n for n in keys if n.startswith("annulus.")} | {"swelling.dT"}
+    assert not any(cal.updated_in_place(k) for n, ks in keys.items() if n not in in_place
+                   for k in ks)
+    assert not cal.updated_in_place("materials.annulus.c2")
+    assert not cal.updated_in_place("mesh.refine")
+
+
 def test_acceptance_checks_of_a_calibration_use_the_acceptance_table():
     from spinefem.validation.acceptance import ROM_DISC, ROM_INTACT, calibration_checks
 
@@ -260,6 +271,10 @@ def test_objective_decreases_within_bounds_and_evaluations_stored(full_run):
     # the stage without data kept its values and was varied at the disc stage
     (empty,) = [r for r in full_run.results if r.stage == "annulus_only"]
     assert empty.stop == "no data" and empty.evaluations == 0
+    # one model, built for the first evaluation (its one case runs on rank 0) and updated in
+    # place for the other three
+    models = full_run.models
+    assert (models.builds, models.updates) == ((1, 3) if MPI.COMM_WORLD.rank == 0 else (0, 0))
 
 
 def test_bounds_hold_when_the_optimum_lies_beyond_them(shared_dir):
@@ -296,7 +311,16 @@ def test_resume_after_a_budget_split_gives_the_same_result(full_run, shared_dir)
     assert b.best == a.best
     assert b.objective_best == a.objective_best
     assert b.best_key == a.best_key
+    MPI.COMM_WORLD.barrier()  # rank 0 has written every evaluation
     assert len(list((out / "evaluations").glob("*.json"))) == 4
+    # the resumed run built a new model for its third evaluation, the uninterrupted one updated
+    # its model in place: the same numbers
+    for path in (out / "evaluations").glob("*.json"):
+        mine = json.loads(path.read_text())
+        ref = json.loads((full_run.out / "evaluations" / path.name).read_text())
+        assert mine["objective"] == ref["objective"]
+        assert [c["rotation_deg"] for c in mine["cases"]] == \
+            [c["rotation_deg"] for c in ref["cases"]]
 
 
 def test_command_outputs_parse_and_install_writes_a_valid_overlay(shared_dir):
