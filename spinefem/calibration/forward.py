@@ -1,9 +1,9 @@
 """The forward model of the calibration: the model values of one parameter vector.
 
 One evaluation runs independent cases: one per ROM direction of the stage's data and, with
-pressure targets, one pressure case. Each case builds (once per rank group and evaluation) the
-L4-L5 :class:`~spinefem.segment.Segment` of the stage, swells it, and starts from that swollen
-neutral state:
+pressure targets, one pressure case. The L4-L5 :class:`~spinefem.segment.Segment` of the stage
+is swollen once per rank group and evaluation, and each case starts from that swollen neutral
+state:
 
 - ``("rom", direction)``: rotation control to a limit well beyond the largest target rotation,
   the reaction moment read out at each increment, stopped once the largest target moment is
