@@ -1,7 +1,8 @@
 """Disc material energies, the mixed u-p formulation, and fibre and sector fields.
 
-Units mm, N, MPa throughout. Knows nothing of spinefem except :class:`spinefem.errors.InputError`;
-it works on any tagged dolfinx mesh (tags are passed in as plain ``int -> object`` mappings).
+Units mm, N, MPa throughout. Knows nothing of spinefem but :class:`spinefem.errors.InputError` and
+the parameter fields of :mod:`spinefem.parameters`; it works on any tagged dolfinx mesh (tags are
+passed in as plain ``int -> object`` mappings).
 
 - :mod:`.invariants`  invariants of F (pure UFL)
 - :mod:`.materials`   ``Annulus``, ``Nucleus``, ``BonyEndplate`` (frozen dataclasses, energies)

@@ -20,9 +20,10 @@ import math
 
 import ufl
 
-from spinefem.forms._params import SEED, param, validate
 from spinefem.forms.invariants import fibre_invariant, isochoric_I1, jacobian
+from spinefem.parameters import param, validate
 
+SEED = "Castro-Ortega et al., seed paper Table 1"
 AYTURK = "Ayturk et al. 2010 (J Biomech Eng 132:071001), via seed paper Eq. (1)"
 INF = math.inf
 
@@ -53,11 +54,11 @@ class AnnulusSectors:
     Left and right sectors of the same name share one value.
     """
 
-    anterior: FibreCoefficients = param(_sector(1.20, 14.4), "-", SEED, None)  # noqa: RUF009 (frozen)
-    antero_lateral: FibreCoefficients = param(_sector(0.85, 10.2), "-", SEED, None)  # noqa: RUF009 (frozen)
-    lateral: FibreCoefficients = param(_sector(0.65, 7.8), "-", SEED, None)  # noqa: RUF009 (frozen)
-    postero_lateral: FibreCoefficients = param(_sector(0.82, 9.84), "-", SEED, None)  # noqa: RUF009 (frozen)
-    posterior: FibreCoefficients = param(_sector(0.85, 10.2), "-", SEED, None)  # noqa: RUF009 (frozen)
+    anterior: FibreCoefficients = param(_sector(1.20, 14.4), "-", SEED)  # noqa: RUF009 (frozen)
+    antero_lateral: FibreCoefficients = param(_sector(0.85, 10.2), "-", SEED)  # noqa: RUF009 (frozen)
+    lateral: FibreCoefficients = param(_sector(0.65, 7.8), "-", SEED)  # noqa: RUF009 (frozen)
+    postero_lateral: FibreCoefficients = param(_sector(0.82, 9.84), "-", SEED)  # noqa: RUF009 (frozen)
+    posterior: FibreCoefficients = param(_sector(0.85, 10.2), "-", SEED)  # noqa: RUF009 (frozen)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -101,8 +102,9 @@ class Annulus:
     c1: float = param(0.015, "MPa", AYTURK, (0.0, INF))
     c2: float = param(-0.019, "MPa", AYTURK, (-INF, INF))
     c3: float = param(0.041, "MPa", AYTURK, (0.0, INF))
-    sectors: AnnulusSectors = param(AnnulusSectors(), "-", SEED, None)  # noqa: RUF009 (frozen)
-    isochoric_fibres: bool = param(True, "-", "seed paper Eqs. (3)-(4) (deviatoric)", (0, 1))
+    sectors: AnnulusSectors = param(AnnulusSectors(), "-", SEED)  # noqa: RUF009 (frozen)
+    isochoric_fibres: bool = param(True, "-", "seed paper Eqs. (3)-(4) (deviatoric)",
+                                   choices=(False, True))
 
     def __post_init__(self) -> None:
         validate(self)

@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from spinefem.errors import InputError
+from spinefem.parameters import param, validate
 
 from . import outline as _outline
 
@@ -37,30 +37,6 @@ SEED = "seed paper (reference/geometry_lumbosacral.csv)"
 PANJABI = "Panjabi et al. 1992, Spine 17:299 (approx. L4/L5 means; not in reference/)"
 
 
-def _p(default: Any, unit: str, source: str, bounds: tuple[float, float] | None = None,
-       doc: str = "") -> Any:
-    meta: dict[str, Any] = {"unit": unit, "source": source, "doc": doc}
-    if bounds is not None:
-        meta["bounds"] = bounds
-    return field(default=default, metadata=meta)
-
-
-def _check_fields(obj: Any) -> None:
-    """Check every numeric field against its inclusive ``bounds`` metadata (one-line errors)."""
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        bounds = f.metadata.get("bounds")
-        unit = f.metadata.get("unit", "-")
-        if value is None or isinstance(value, str) or dataclasses.is_dataclass(value):
-            continue
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(
-                value):
-            raise InputError(f"{f.name} = {value!r} must be a finite number ({unit})")
-        if bounds is not None and not bounds[0] <= value <= bounds[1]:
-            raise InputError(f"{f.name} = {value!r} is out of range [{bounds[0]:g}, "
-                             f"{bounds[1]:g}] {unit}")
-
-
 @dataclass(frozen=True)
 class DiscAnatomy:
     """One intervertebral disc (defaults: L4-L5).
@@ -72,45 +48,55 @@ class DiscAnatomy:
     ``endplate_thickness`` added outside that height (they belong to the vertebra anatomically).
     """
 
-    width: float = _p(46.7, "mm", SSM + " vertebral body width", (10.0, 100.0),
-                      "lateral (y) extent of the outline")
-    depth: float = _p(35.0, "mm", SSM + " vertebral body depth", (10.0, 80.0),
-                      "antero-posterior (x) extent of the outline")
-    concavity: float = _p(3.0, "mm", "assumption: kidney shape of the endplate", (0.0, 15.0),
-                          "posterior concavity, depth of the indentation at the midline")
-    squareness: float = _p(3.2, "-", "assumption: exponent chosen so the outline area is about "
-                           "the 1500 mm2 endplate area of " + SSM, (2.0, 8.0),
-                           "superellipse exponent (2 = ellipse, larger = squarer)")
-    anterior_height: float = _p(12.27, "mm", NEI, (0.5, 40.0), "soft disc height, anterior")
-    posterior_height: float = _p(6.95, "mm", NEI, (0.5, 40.0), "soft disc height, posterior")
-    wedge_deg: float | None = _p(None, "deg", "optional; replaces posterior_height", (-30.0, 40.0),
-                                 "lordotic wedge angle between the disc faces; if given, "
-                                 "h_p = h_a - 2 (x_max - x_min) tan(wedge/2)")
-    nucleus_fraction: float = _p(0.50, "-", SEED, (0.2, 0.8),
-                                 "nucleus area / disc area of the cross-section, in (0.2, 0.8)")
-    nucleus_shift: float = _p(0.0, "mm", "assumption: concentric nucleus as in the seed Fig. 2",
-                              (-8.0, 8.0), "shift of the nucleus boundary along x (anterior +)")
-    endplate_thickness: float = _p(0.8, "mm", "literature range 0.5-1 mm for lumbar bony "
-                                   "endplates (e.g. Edwards et al. 2001); not in reference/",
-                                   (0.1, 3.0), "thickness of each bony endplate layer")
-    sector_anterior_deg: float = _p(30.0, "deg", "assumption after the seed Fig. 3 (no numbers)",
-                                    (1.0, 179.0), "anterior sector spans |angle| below this")
-    sector_anterolateral_deg: float = _p(70.0, "deg", "assumption after the seed Fig. 3",
-                                         (1.0, 179.0), "upper angle of the antero-lateral sector")
-    sector_lateral_deg: float = _p(110.0, "deg", "assumption after the seed Fig. 3",
-                                   (1.0, 179.0), "upper angle of the lateral sector")
-    sector_posterolateral_deg: float = _p(150.0, "deg", "assumption after the seed Fig. 3",
-                                          (1.0, 179.0), "upper angle of the postero-lateral "
-                                          "sector; the posterior sector lies beyond")
-    facet_angle_deg: float = _p(52.0, "deg", AMMR + "; Masharawi 2004: 40-56 deg", (0.0, 90.0),
-                                "facet joint plane from the mid-sagittal plane (transverse view)")
-    facet_half_spacing: float = _p(15.0, "mm", PANJABI + " interfacet width ~30 mm", (3.0, 40.0),
-                                   "lateral (|y|) distance of each facet joint centre")
-    outline_csv: str = _p("", "-", "user data", None,
-                          "CSV of outline points x, y in mm (empty: the parametric kidney)")
+    width: float = param(46.7, "mm", SSM + " vertebral body width", (10.0, 100.0),
+                         doc="lateral (y) extent of the outline")
+    depth: float = param(35.0, "mm", SSM + " vertebral body depth", (10.0, 80.0),
+                         doc="antero-posterior (x) extent of the outline")
+    concavity: float = param(3.0, "mm", "assumption: kidney shape of the endplate", (0.0, 15.0),
+                             doc="posterior concavity, depth of the indentation at the midline")
+    squareness: float = param(
+        3.2, "-", "assumption: exponent chosen so the outline area is about the 1500 mm2 "
+        "endplate area of " + SSM, (2.0, 8.0),
+        doc="superellipse exponent (2 = ellipse, larger = squarer)")
+    anterior_height: float = param(12.27, "mm", NEI, (0.5, 40.0),
+                                   doc="soft disc height, anterior")
+    posterior_height: float = param(6.95, "mm", NEI, (0.5, 40.0),
+                                    doc="soft disc height, posterior")
+    wedge_deg: float | None = param(
+        None, "deg", "optional; replaces posterior_height", (-30.0, 40.0),
+        doc="lordotic wedge angle between the disc faces; if given, "
+        "h_p = h_a - 2 (x_max - x_min) tan(wedge/2)")
+    nucleus_fraction: float = param(
+        0.50, "-", SEED, (0.2, 0.8),
+        doc="nucleus area / disc area of the cross-section, in (0.2, 0.8)")
+    nucleus_shift: float = param(
+        0.0, "mm", "assumption: concentric nucleus as in the seed Fig. 2", (-8.0, 8.0),
+        doc="shift of the nucleus boundary along x (anterior +)")
+    endplate_thickness: float = param(
+        0.8, "mm", "literature range 0.5-1 mm for lumbar bony endplates (e.g. Edwards et al. "
+        "2001); not in reference/", (0.1, 3.0), doc="thickness of each bony endplate layer")
+    sector_anterior_deg: float = param(
+        30.0, "deg", "assumption after the seed Fig. 3 (no numbers)", (1.0, 179.0),
+        doc="anterior sector spans |angle| below this")
+    sector_anterolateral_deg: float = param(
+        70.0, "deg", "assumption after the seed Fig. 3", (1.0, 179.0),
+        doc="upper angle of the antero-lateral sector")
+    sector_lateral_deg: float = param(110.0, "deg", "assumption after the seed Fig. 3",
+                                      (1.0, 179.0), doc="upper angle of the lateral sector")
+    sector_posterolateral_deg: float = param(
+        150.0, "deg", "assumption after the seed Fig. 3", (1.0, 179.0),
+        doc="upper angle of the postero-lateral sector; the posterior sector lies beyond")
+    facet_angle_deg: float = param(
+        52.0, "deg", AMMR + "; Masharawi 2004: 40-56 deg", (0.0, 90.0),
+        doc="facet joint plane from the mid-sagittal plane (transverse view)")
+    facet_half_spacing: float = param(
+        15.0, "mm", PANJABI + " interfacet width ~30 mm", (3.0, 40.0),
+        doc="lateral (|y|) distance of each facet joint centre")
+    outline_csv: str = param("", "-", "user data",
+                             doc="CSV of outline points x, y in mm (empty: the parametric kidney)")
 
     def __post_init__(self) -> None:
-        _check_fields(self)
+        validate(self)
         if not 0.2 < self.nucleus_fraction < 0.8:
             raise InputError(f"nucleus_fraction = {self.nucleus_fraction!r} is out of range "
                              "(0.2, 0.8) -")
@@ -201,12 +187,16 @@ class L4L5Disc(DiscAnatomy):
 class L5S1Disc(DiscAnatomy):
     """The L5-S1 disc with its published defaults."""
 
-    anterior_height: float = _p(15.15, "mm", NEI, (0.5, 40.0), "soft disc height, anterior")
-    posterior_height: float = _p(6.79, "mm", NEI, (0.5, 40.0), "soft disc height, posterior")
-    facet_angle_deg: float = _p(53.0, "deg", AMMR + "; Masharawi 2004: 40-56 deg", (0.0, 90.0),
-                                "facet joint plane from the mid-sagittal plane (transverse view)")
-    facet_half_spacing: float = _p(18.0, "mm", PANJABI + "; L5-S1 facets set wider than L4-L5",
-                                   (3.0, 40.0), "lateral (|y|) distance of each facet joint centre")
+    anterior_height: float = param(15.15, "mm", NEI, (0.5, 40.0),
+                                   doc="soft disc height, anterior")
+    posterior_height: float = param(6.79, "mm", NEI, (0.5, 40.0),
+                                    doc="soft disc height, posterior")
+    facet_angle_deg: float = param(
+        53.0, "deg", AMMR + "; Masharawi 2004: 40-56 deg", (0.0, 90.0),
+        doc="facet joint plane from the mid-sagittal plane (transverse view)")
+    facet_half_spacing: float = param(
+        18.0, "mm", PANJABI + "; L5-S1 facets set wider than L4-L5", (3.0, 40.0),
+        doc="lateral (|y|) distance of each facet joint centre")
 
 
 @dataclass(frozen=True)
@@ -222,48 +212,55 @@ class SegmentAnatomy:
 
     l4_l5: L4L5Disc = field(default_factory=L4L5Disc)
     l5_s1: L5S1Disc = field(default_factory=L5S1Disc)
-    sacral_slope_deg: float = _p(40.0, "deg", "Legaye et al. 1998 / Vialle et al. 2005: sacral "
-                                 "slope about 40 deg in standing adults (not in reference/)",
-                                 (0.0, 70.0), "inclination of the sacral plateau, anterior down")
-    l4_body_height: float = _p(27.0, "mm", PANJABI + " body height ~27 mm", (10.0, 50.0))
-    l5_body_height: float = _p(27.0, "mm", PANJABI + " body height ~27 mm", (10.0, 50.0))
-    s1_body_height: float = _p(28.0, "mm", "assumption: S1 body as tall as L5", (10.0, 50.0))
-    canal_depth: float = _p(17.5, "mm", PANJABI + " spinal canal depth 17-18 mm", (5.0, 40.0),
-                            "antero-posterior depth of the spinal canal behind the body")
-    facet_offset: float = _p(14.0, "mm", "assumption: facet centres over the posterior part of "
-                             "the canal (" + PANJABI + ")", (2.0, 40.0),
-                             "facet joint centre behind the posterior wall of the body")
-    facet_height: float = _p(15.0, "mm", "Panjabi et al. 1993 facet height ~15 mm (approx.)",
-                             (2.0, 30.0), "cranio-caudal extent of the facet surface")
-    facet_width: float = _p(12.0, "mm", "Panjabi et al. 1993 facet width ~12-14 mm (approx.)",
-                            (2.0, 30.0), "extent of the facet surface in its transverse direction")
-    facet_gap: float = _p(0.5, "mm", "Remus et al. 2021 (reference/geometry_lumbosacral.csv)",
-                          (0.0, 5.0), "initial gap of the facet springs")
-    spinous_length: float = _p(30.0, "mm", PANJABI + " spinous process ~30 mm beyond the canal",
-                               (5.0, 60.0), "spinous process tip behind the posterior canal wall")
-    transverse_half_span: float = _p(35.0, "mm", PANJABI + " transverse process width ~70 mm",
-                                     (10.0, 70.0), "lateral distance of transverse process tips")
-    transverse_offset: float = _p(5.0, "mm", "assumption: processes at the pedicle-lamina "
-                                  "junction", (0.0, 40.0),
-                                  "transverse process tips behind the posterior wall of the body")
-    body_insertion_offset: float = _p(3.0, "mm", "assumption: ALL/PLL attach just beyond the "
-                                      "endplate rim", (0.0, 15.0),
-                                      "ALL and PLL insertions beyond the interface surfaces")
-    posterior_insertion_offset: float = _p(3.0, "mm", "assumption", (0.0, 15.0),
-                                           "LF, ISL, SSL insertions beyond the disc's posterior "
-                                           "interface level")
-    itl_offset: float = _p(8.0, "mm", "assumption: makes the L4-L5 ITL ~27 mm long like the "
-                           "27.6 mm reference length of reference/ligaments_pintar1992.csv",
-                           (0.0, 30.0), "ITL insertions beyond the interface levels")
-    cl_reach: float = _p(3.0, "mm", "assumption: capsule attaches a few mm from the articular "
-                         "margin", (0.5, 15.0), "capsular insertions either side of the joint")
-    cl_fibres: int = _p(3, "-", "assumption", (1, 10), "capsular ligament fibres per joint")
+    sacral_slope_deg: float = param(
+        40.0, "deg", "Legaye et al. 1998 / Vialle et al. 2005: sacral slope about 40 deg in "
+        "standing adults (not in reference/)", (0.0, 70.0),
+        doc="inclination of the sacral plateau, anterior down")
+    l4_body_height: float = param(27.0, "mm", PANJABI + " body height ~27 mm", (10.0, 50.0))
+    l5_body_height: float = param(27.0, "mm", PANJABI + " body height ~27 mm", (10.0, 50.0))
+    s1_body_height: float = param(28.0, "mm", "assumption: S1 body as tall as L5", (10.0, 50.0))
+    canal_depth: float = param(
+        17.5, "mm", PANJABI + " spinal canal depth 17-18 mm", (5.0, 40.0),
+        doc="antero-posterior depth of the spinal canal behind the body")
+    facet_offset: float = param(
+        14.0, "mm", "assumption: facet centres over the posterior part of the canal ("
+        + PANJABI + ")", (2.0, 40.0),
+        doc="facet joint centre behind the posterior wall of the body")
+    facet_height: float = param(
+        15.0, "mm", "Panjabi et al. 1993 facet height ~15 mm (approx.)", (2.0, 30.0),
+        doc="cranio-caudal extent of the facet surface")
+    facet_width: float = param(
+        12.0, "mm", "Panjabi et al. 1993 facet width ~12-14 mm (approx.)", (2.0, 30.0),
+        doc="extent of the facet surface in its transverse direction")
+    facet_gap: float = param(
+        0.5, "mm", "Remus et al. 2021 (reference/geometry_lumbosacral.csv)", (0.0, 5.0),
+        doc="initial gap of the facet springs")
+    spinous_length: float = param(
+        30.0, "mm", PANJABI + " spinous process ~30 mm beyond the canal", (5.0, 60.0),
+        doc="spinous process tip behind the posterior canal wall")
+    transverse_half_span: float = param(
+        35.0, "mm", PANJABI + " transverse process width ~70 mm", (10.0, 70.0),
+        doc="lateral distance of transverse process tips")
+    transverse_offset: float = param(
+        5.0, "mm", "assumption: processes at the pedicle-lamina junction", (0.0, 40.0),
+        doc="transverse process tips behind the posterior wall of the body")
+    body_insertion_offset: float = param(
+        3.0, "mm", "assumption: ALL/PLL attach just beyond the endplate rim", (0.0, 15.0),
+        doc="ALL and PLL insertions beyond the interface surfaces")
+    posterior_insertion_offset: float = param(
+        3.0, "mm", "assumption", (0.0, 15.0),
+        doc="LF, ISL, SSL insertions beyond the disc's posterior interface level")
+    itl_offset: float = param(
+        8.0, "mm", "assumption: makes the L4-L5 ITL ~27 mm long like the 27.6 mm reference "
+        "length of reference/ligaments_pintar1992.csv", (0.0, 30.0),
+        doc="ITL insertions beyond the interface levels")
+    cl_reach: float = param(
+        3.0, "mm", "assumption: capsule attaches a few mm from the articular margin", (0.5, 15.0),
+        doc="capsular insertions either side of the joint")
+    cl_fibres: int = param(3, "-", "assumption", (1, 10), doc="capsular ligament fibres per joint")
 
     def __post_init__(self) -> None:
-        _check_fields(self)
-        for name in ("l4_l5", "l5_s1"):
-            if not isinstance(getattr(self, name), DiscAnatomy):
-                raise InputError(f"{name} must be a DiscAnatomy, not {getattr(self, name)!r}")
+        validate(self)  # l4_l5 and l5_s1 too: each must be a DiscAnatomy
         if self.facet_offset >= self.canal_depth + self.spinous_length:
             raise InputError(f"facet_offset = {self.facet_offset!r} mm must lie in front of the "
                              "spinous process tips (canal_depth + spinous_length)")

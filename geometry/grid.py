@@ -20,14 +20,14 @@ layers. Everything (counts per direction) multiplies by ``refine``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 from spinefem.errors import InputError
+from spinefem.parameters import param, validate
 
 from .anatomy import DiscAnatomy
 from .outline import Curve, area
@@ -44,28 +44,29 @@ _ARC_REGIONS = (Region.ANNULUS_ANTEROLATERAL_LEFT, Region.ANNULUS_LATERAL_LEFT,
                 Region.ANNULUS_ANTEROLATERAL_RIGHT, Region.ANNULUS_ANTERIOR)
 
 
-def _d(default: int, source: str, doc: str) -> Any:
-    return field(default=default, metadata={"unit": "-", "source": source, "bounds": (1, 1024),
-                                            "doc": doc})
+#: Allowed range of every division count (at refine 1).
+_DIVISIONS = (1, 1024)
 
 
 @dataclass(frozen=True)
 class MeshDivisions:
     """Element divisions of one disc at refine 1 (each is multiplied by ``refine``)."""
 
-    radial: int = _d(8, "seed paper: 8 radial divisions of the annulus", "annulus, radial")
-    height: int = _d(8, "seed paper: 8 divisions along the height", "soft disc, height")
-    circumferential: int = _d(48, "spinefem: ~2.7 mm cells around a 130 mm outline, 7200 "
-                              "hexahedra per disc (the benchmark disc of design.md has 6840)",
-                              "around the outline (a multiple of 4)")
-    nucleus_ring: int = _d(4, "spinefem: O-grid ring of the nucleus", "nucleus ring layers")
-    endplate: int = _d(1, "issue 3: one element layer per bony endplate", "each bony endplate")
+    radial: int = param(8, "-", "seed paper: 8 radial divisions of the annulus", _DIVISIONS,
+                        doc="annulus, radial")
+    height: int = param(8, "-", "seed paper: 8 divisions along the height", _DIVISIONS,
+                        doc="soft disc, height")
+    circumferential: int = param(
+        48, "-", "spinefem: ~2.7 mm cells around a 130 mm outline, 7200 hexahedra per disc (the "
+        "benchmark disc of design.md has 6840)", _DIVISIONS,
+        doc="around the outline (a multiple of 4)")
+    nucleus_ring: int = param(4, "-", "spinefem: O-grid ring of the nucleus", _DIVISIONS,
+                              doc="nucleus ring layers")
+    endplate: int = param(1, "-", "issue 3: one element layer per bony endplate", _DIVISIONS,
+                          doc="each bony endplate")
 
     def __post_init__(self) -> None:
-        for name in ("radial", "height", "circumferential", "nucleus_ring", "endplate"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 1024:
-                raise InputError(f"{name} = {value!r} must be an integer in [1, 1024]")
+        validate(self)
         if self.circumferential % 4 or self.circumferential < 16:
             raise InputError(f"circumferential = {self.circumferential!r} must be a multiple of "
                              "4 and at least 16")

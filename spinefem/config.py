@@ -18,16 +18,14 @@ library and the command line. A TOML file overrides any subset::
     c1 = 0.02
 
 Unknown keys, wrong types and out-of-range values raise :class:`spinefem.errors.InputError` with
-one line naming the dotted key, e.g. ``config: materials.annulus.c1 = -1.0 is out of range
-[0, inf] MPa``.
+one line naming the dotted key, e.g. ``config: materials.annulus.c1 = -1.0: must be >= 0 MPa
+(allowed range [0, inf] MPa)`` (the rules: :mod:`spinefem.parameters`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
-import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +38,7 @@ from spinefem.geometry.grid import MeshDivisions
 from spinefem.mechanics.facets import FacetLaw
 from spinefem.mechanics.ligaments import LigamentOptions
 from spinefem.mechanics.solver import SolverParameters
-from spinefem.parameters import param
+from spinefem.parameters import check, param, validate
 
 __all__ = [
     "FacetSprings",
@@ -70,6 +68,9 @@ class MeshOptions:
                                    "because exp/conditional terms defeat UFL's estimate",
                                    bounds=(1, 8))
     divisions: MeshDivisions = field(default_factory=MeshDivisions)
+
+    def __post_init__(self) -> None:
+        validate(self)
 
 
 _FACET_SOURCE = ("calibration parameter (the seed paper tuned five facet springs per level, "
@@ -107,6 +108,9 @@ class FacetSprings:
     gap_offset_axial: float = param(0.0, "mm", _GAP_SOURCE, bounds=(-5.0, 5.0), doc=_GAP_DOC)
     gap_offset_lateral: float = param(0.0, "mm", _GAP_SOURCE, bounds=(-5.0, 5.0), doc=_GAP_DOC)
 
+    def __post_init__(self) -> None:
+        validate(self)
+
     def law(self, label: str, gap: float, where: str = "facets") -> FacetLaw:
         """The law of the spring tuned for ``label``; ``gap`` (mm) the anatomy's facet gap.
 
@@ -129,6 +133,9 @@ class Facets:
     l4_l5: FacetSprings = field(default_factory=FacetSprings)
     l5_s1: FacetSprings = field(default_factory=FacetSprings)
 
+    def __post_init__(self) -> None:
+        validate(self)
+
     def level(self, level: str) -> FacetSprings:
         """The springs of ``level`` ("L4-L5" or "L5-S1")."""
         return getattr(self, level.lower().replace("-", "_"))
@@ -146,6 +153,9 @@ class Materials:
     alpha_inner_deg: float = param(46.0, "deg", "seed paper 2.2: fibre angle on the inner "
                                    "annulus boundary", bounds=(0.0, 90.0))
 
+    def __post_init__(self) -> None:
+        validate(self)
+
 
 @dataclass(frozen=True)
 class Swelling:
@@ -161,6 +171,9 @@ class Swelling:
                              doc="first load-factor increment of the swelling ramp (a failed "
                              "one is cut back like any increment)")
 
+    def __post_init__(self) -> None:
+        validate(self)
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -175,6 +188,7 @@ class ModelConfig:
     solver: SolverParameters = field(default_factory=SolverParameters)
 
     def __post_init__(self) -> None:
+        validate(self)
         # each facet spring's gap (the anatomy's facet_gap plus its offset) must be >= 0
         for level in ("l4_l5", "l5_s1"):
             springs = getattr(self.facets, level)
@@ -184,54 +198,6 @@ class ModelConfig:
 
 # ------------------------------------------------------------------------------------------------
 # Building a configuration from nested dicts, with one-line errors naming the dotted key.
-
-
-def _type_name(tp: Any) -> str:
-    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(
-        tp, getattr(tp, "__name__", str(tp)))
-
-
-def _leaf_types(tp: Any) -> tuple[tuple[Any, ...], bool]:
-    """Return the allowed leaf types and whether None is allowed."""
-    if isinstance(tp, types.UnionType) or typing.get_origin(tp) is typing.Union:
-        args = typing.get_args(tp)
-        return tuple(a for a in args if a is not type(None)), type(None) in args
-    return (tp,), False
-
-
-def _coerce(key: str, value: Any, tp: Any, meta: dict[str, Any]) -> Any:
-    allowed, optional = _leaf_types(tp)
-    unit = meta.get("unit", "")
-    unit_txt = f" {unit}" if unit and unit != "-" else ""
-    if value is None and optional:
-        return None
-    out = None
-    for t in allowed:
-        if t is bool and isinstance(value, bool):
-            out = value
-        elif t is int and isinstance(value, int) and not isinstance(value, bool):
-            out = value
-        elif t is float and isinstance(value, int | float) and not isinstance(value, bool):
-            out = float(value)
-        elif t is str and isinstance(value, str):
-            out = value
-        if out is not None:
-            break
-    if out is None:
-        want = " or ".join(_type_name(t) for t in allowed)
-        raise InputError(f"config: {key} = {value!r} must be {want}{unit_txt}")
-    if isinstance(out, float) and not math.isfinite(out):
-        raise InputError(f"config: {key} = {value!r} must be a finite number{unit_txt}")
-    bounds = meta.get("bounds")
-    if bounds is not None and isinstance(out, int | float) and not isinstance(out, bool):
-        lo, hi = bounds
-        if not lo <= out <= hi:
-            raise InputError(f"config: {key} = {value!r} is out of range [{lo:g}, {hi:g}]"
-                             f"{unit_txt}")
-    choices = meta.get("choices")
-    if choices is not None and out not in choices:
-        raise InputError(f"config: {key} = {value!r} must be one of {', '.join(choices)}")
-    return out
 
 
 def build(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
@@ -251,8 +217,11 @@ def build(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
         tp = hints[name]
         if dataclasses.is_dataclass(tp):
             kwargs[name] = build(tp, value, key)
-        else:
-            kwargs[name] = _coerce(key, value, tp, dict(fields[name].metadata))
+            continue
+        try:
+            kwargs[name] = check(key, value, tp, fields[name].metadata)
+        except InputError as exc:
+            raise InputError(f"config: {exc}") from None
     try:
         return cls(**kwargs)
     except InputError as exc:  # a cross-field check of the dataclass itself

@@ -110,11 +110,10 @@ def parse_swelling_dT(value: float | None) -> float | None:
     import dataclasses
 
     from spinefem.config import Swelling
+    from spinefem.parameters import check
 
-    lo, hi = next(f for f in dataclasses.fields(Swelling) if f.name == "dT").metadata["bounds"]
-    if not (isinstance(value, int | float) and lo <= value <= hi):
-        raise InputError(f"--swelling-dT {value!r} is out of range [{lo:g}, {hi:g}] degC")
-    return float(value)
+    dT = next(f for f in dataclasses.fields(Swelling) if f.name == "dT")
+    return float(check("--swelling-dT", value, float, dT.metadata))
 
 
 def segment_levels(segment: str) -> tuple[tuple[str, ...], str, str]:

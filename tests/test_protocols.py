@@ -53,6 +53,8 @@ def test_swelling_dT_override_is_checked_against_the_config_range():
 
     assert parse_swelling_dT(None) is None
     assert parse_swelling_dT(0) == 0.0 and parse_swelling_dT(1.0) == 1.0
-    for bad in (-0.01, 1.5, float("nan")):
-        with pytest.raises(InputError, match=r"--swelling-dT .* out of range \[0, 1\] degC"):
+    for bad in (-0.01, 1.5):
+        with pytest.raises(InputError, match=r"--swelling-dT = .* \(allowed range \[0, 1\] degC\)"):
             parse_swelling_dT(bad)
+    with pytest.raises(InputError, match=r"--swelling-dT = nan: must be a finite number"):
+        parse_swelling_dT(float("nan"))

@@ -41,8 +41,7 @@ import numpy as np
 from spinefem.errors import InputError
 from spinefem.mechanics import kinematics
 from spinefem.mechanics.ligaments import BodyQ, Forces, Tangents, _body_q, _points, toe_linear
-from spinefem.mechanics.ligaments import validate_parameters as _validate
-from spinefem.parameters import param
+from spinefem.parameters import param, validate
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +61,7 @@ class FacetLaw:
     gap: float = param(0.5, "mm", "Remus et al. 2021 (initial facet gap)", (0.0, math.inf))
 
     def __post_init__(self) -> None:
-        _validate(self)
+        validate(self)
 
     def force(self, penetration: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Contact force F (N) >= 0 and dF/dd (N/mm) at penetration d (mm)."""

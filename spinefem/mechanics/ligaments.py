@@ -54,7 +54,7 @@ import numpy as np
 from spinefem.errors import InputError
 from spinefem.mechanics import kinematics
 from spinefem.mechanics.bodies import PointElement
-from spinefem.parameters import param
+from spinefem.parameters import check, param, validate
 
 log = logging.getLogger(__name__)
 
@@ -66,41 +66,6 @@ DEFAULT_DATASET = "remus2021"
 _REMUS = "Remus et al. 2021 PLoS ONE (ArtiSynth lumbosacral model)"
 _BILINEAR = "BMC Musculoskelet Disord 2013;14:220 Table 1 (Goel/Shirazi-Adl)"
 _PINTAR = "Pintar et al. 1992 J Biomech 25:1351 (via AnyBody AMMR)"
-
-
-# ----------------------------------------------------------------------------------------------
-# parameter validation (shared with spinefem.mechanics.facets)
-
-
-def validate_parameters(obj: object) -> None:
-    """Check every dataclass field of ``obj`` against its ``bounds`` metadata (inclusive).
-
-    Tuple fields are checked element by element; int fields must hold ints; string fields with
-    ``choices`` metadata must hold one of them. Raises
-    :class:`InputError` with a one-line message naming the parameter, the value and the range.
-    """
-    name = type(obj).__name__
-    for f in dataclasses.fields(obj):  # type: ignore[arg-type]
-        choices = f.metadata.get("choices")
-        if choices is not None and getattr(obj, f.name) not in choices:
-            raise InputError(f"{name}.{f.name} = {getattr(obj, f.name)!r} is invalid: expected "
-                             f"one of {', '.join(choices)}")
-        bounds = f.metadata.get("bounds")
-        if bounds is None:
-            continue
-        lo, hi = bounds
-        value = getattr(obj, f.name)
-        items = value if isinstance(value, tuple) else (value,)
-        unit = f.metadata.get("unit", "-")
-        for v in items:
-            ok = isinstance(v, int | float) and not isinstance(v, bool)
-            if ok and f.type in ("int", int):
-                ok = isinstance(v, int)
-            if not ok or not (lo <= v <= hi):
-                raise InputError(
-                    f"{name}.{f.name} = {value!r} is invalid: expected a number in "
-                    f"[{lo}, {hi}] ({unit})"
-                )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -215,7 +180,7 @@ class ToeRegionLaw(_StrainLaw):
     springs: int = param(9, "-", _REMUS + "; parallel springs", (1, 100000))
 
     def __post_init__(self) -> None:
-        validate_parameters(self)
+        validate(self)
 
     def _shape(self, e):
         f, df, u = toe_linear(e, self.k, self.transition_strain)
@@ -243,7 +208,7 @@ class BilinearLaw(_StrainLaw):
     reference_strain: float = param(0.0, "-", "none (geometric length is slack)", (-0.9, 10.0))
 
     def __post_init__(self) -> None:
-        validate_parameters(self)
+        validate(self)
 
     def _shape(self, e):
         a, et = self.area, self.transition_strain
@@ -272,7 +237,7 @@ class PintarLaw:
     reference_strain: float = param(0.0, "-", "none (geometric length is slack)", (-0.9, 10.0))
 
     def __post_init__(self) -> None:
-        validate_parameters(self)
+        validate(self)
 
     def slack_length(self, reference_length: np.ndarray) -> np.ndarray:
         """l0 = L (1 + reference_strain) (mm)."""
@@ -312,7 +277,7 @@ class TabulatedLaw:
     def __post_init__(self) -> None:
         object.__setattr__(self, "elongation", tuple(float(x) for x in self.elongation))
         object.__setattr__(self, "force_values", tuple(float(x) for x in self.force_values))
-        validate_parameters(self)
+        validate(self)
         d, f = np.array(self.elongation), np.array(self.force_values)
         if len(d) < 2 or len(d) != len(f):
             raise InputError(
@@ -427,9 +392,7 @@ def scale_law(law: LigamentLaw, factor: float) -> LigamentLaw:
 
     Scales k (toe region), area (bilinear), stiffness (Pintar) or the table forces.
     """
-    if not (isinstance(factor, int | float) and 0.0 <= factor < math.inf):
-        raise InputError(f"ligament force scale = {factor!r} is invalid: expected a number in "
-                         "[0, inf)")
+    check("ligament force scale", factor, float, {"bounds": (0.0, math.inf)})
     if isinstance(law, ToeRegionLaw):
         return dataclasses.replace(law, k=law.k * factor)
     if isinstance(law, BilinearLaw):
@@ -466,7 +429,7 @@ class LigamentOptions:
         "length")
 
     def __post_init__(self) -> None:
-        validate_parameters(self)
+        validate(self)
 
     def law(self, ligament: str, level: str) -> LigamentLaw:
         """The (scaled) law of ``ligament`` at ``level`` from the chosen data set."""

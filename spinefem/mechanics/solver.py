@@ -73,7 +73,7 @@ from spinefem.errors import ConvergenceError, InputError
 from spinefem.mechanics import kinematics as kin
 from spinefem.mechanics.bodies import DOF_NAMES, DofMode, RigidBody, dof_index
 from spinefem.mechanics.coupling import RigidCoupling
-from spinefem.parameters import param
+from spinefem.parameters import param, validate
 
 logger = logging.getLogger(__name__)
 
@@ -166,16 +166,7 @@ class SolverParameters:
                                  "easy")
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if "choices" in f.metadata:
-                if v not in f.metadata["choices"]:
-                    raise InputError(f"solver.{f.name} = {v!r} is not one of "
-                                     f"{', '.join(map(str, f.metadata['choices']))}")
-                continue
-            lo, hi = f.metadata["bounds"]
-            if not lo <= v <= hi:
-                raise InputError(f"solver.{f.name} = {v} is outside [{lo}, {hi}]")
+        validate(self, "solver")
         if self.out_of_core and self.linear_solver != "mumps":
             raise InputError("solver.out_of_core = true needs solver.linear_solver = \"mumps\"")
         if self.min_increment > self.initial_increment:

@@ -66,7 +66,7 @@ import numpy as np
 from spinefem.errors import ConvergenceError, InputError
 from spinefem.occupational.loadmodel import LoadModelParameters, PostureLoads, loads_for_task
 from spinefem.occupational.task import Task
-from spinefem.parameters import param
+from spinefem.parameters import param, validate
 
 __all__ = [
     "AppliedLoads",
@@ -86,16 +86,6 @@ TIMED_OUT = "stopped by the time budget"
 #: load fractions every posture ramp lands on (results recorded, states saved for --resume)
 MARKS = (0.25, 0.5, 0.75, 1.0)
 _WILKE = "Wilke et al. 1999, Spine 24:755 (in vivo L4-L5, one subject)"
-
-
-def _check(obj: Any) -> None:
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        lo, hi = f.metadata.get("bounds", (-math.inf, math.inf))
-        if isinstance(value, bool) or not isinstance(value, int | float) \
-                or not math.isfinite(value) or not lo <= value <= hi:
-            raise InputError(f"lifting.{type(obj).__name__}.{f.name} = {value!r}: must be a "
-                             f"number in [{lo:g}, {hi:g}] {f.metadata.get('unit', '')}".rstrip())
 
 
 @dataclass(frozen=True)
@@ -121,7 +111,7 @@ class TissueLimits:
                                     bounds=(0.0, math.inf))
 
     def __post_init__(self) -> None:
-        _check(self)
+        validate(self, f"lifting.{type(self).__name__}")
 
 
 @dataclass(frozen=True)
@@ -147,17 +137,7 @@ class LiftingOptions:
     limits: TissueLimits = field(default_factory=TissueLimits)
 
     def __post_init__(self) -> None:
-        _check_nested(self)
-
-
-def _check_nested(obj: Any) -> None:
-    for f in dataclasses.fields(obj):
-        if not dataclasses.is_dataclass(getattr(obj, f.name)):
-            lo, hi = f.metadata.get("bounds", (-math.inf, math.inf))
-            value = getattr(obj, f.name)
-            if not isinstance(value, int | float) or not lo <= value <= hi:
-                raise InputError(f"lifting.{type(obj).__name__}.{f.name} = {value!r}: must be "
-                                 f"in [{lo:g}, {hi:g}] {f.metadata.get('unit', '')}".rstrip())
+        validate(self, f"lifting.{type(self).__name__}")
 
 
 # ------------------------------------------------------------------------------------------------

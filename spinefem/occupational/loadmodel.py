@@ -77,7 +77,7 @@ import numpy as np
 
 from spinefem.errors import InputError
 from spinefem.occupational.task import Load, Posture, Task, Worker
-from spinefem.parameters import param
+from spinefem.parameters import param, validate
 
 __all__ = [
     "LEVELS",
@@ -102,24 +102,6 @@ G = 9.80665
 
 _WINTER = "Winter 2009, Biomechanics and Motor Control of Human Movement, 4th ed., Table 4.1"
 _DRILLIS = ("Winter 2009 Fig. 4.1 (segment lengths after Drillis & Contini 1966)")
-
-
-def _check(obj: Any) -> None:
-    """Range-check every float field of a parameter dataclass (one-line InputError)."""
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        if dataclasses.is_dataclass(value):
-            continue
-        lo, hi = f.metadata.get("bounds", (-math.inf, math.inf))
-        unit = f.metadata.get("unit", "-")
-        unit_txt = f" {unit}" if unit != "-" else ""
-        if isinstance(value, bool) or not isinstance(value, int | float) \
-                or not math.isfinite(value):
-            raise InputError(f"loadmodel.{type(obj).__name__}.{f.name} = {value!r}: must be a "
-                             "finite number")
-        if not lo <= value <= hi:
-            raise InputError(f"loadmodel.{type(obj).__name__}.{f.name} = {value:g}: must be in "
-                             f"[{lo:g}, {hi:g}]{unit_txt}")
 
 
 @dataclass(frozen=True)
@@ -179,7 +161,7 @@ class Anthropometry:
                                     bounds=(0.0, 1.5))
 
     def __post_init__(self) -> None:
-        _check(self)
+        validate(self, f"loadmodel.{type(self).__name__}")
 
 
 @dataclass(frozen=True)
@@ -203,7 +185,7 @@ class SpineAlignment:
                                 bounds=(0.0, 1.0))
 
     def __post_init__(self) -> None:
-        _check(self)
+        validate(self, f"loadmodel.{type(self).__name__}")
 
     def tilt_deg(self, level: str) -> float:
         """Standing forward tilt of the disc mid-plane (and axis) from the horizontal [deg]."""
@@ -243,7 +225,7 @@ class Muscles:
                                          bounds=(20.0, 150.0))
 
     def __post_init__(self) -> None:
-        _check(self)
+        validate(self, f"loadmodel.{type(self).__name__}")
 
 
 @dataclass(frozen=True)
@@ -258,7 +240,7 @@ class NioshLimits:
                                                bounds=(0.0, math.inf))
 
     def __post_init__(self) -> None:
-        _check(self)
+        validate(self, f"loadmodel.{type(self).__name__}")
 
 
 @dataclass(frozen=True)
@@ -269,6 +251,9 @@ class LoadModelParameters:
     alignment: SpineAlignment = field(default_factory=SpineAlignment)
     muscles: Muscles = field(default_factory=Muscles)
     limits: NioshLimits = field(default_factory=NioshLimits)
+
+    def __post_init__(self) -> None:
+        validate(self, "loadmodel")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -30,9 +30,7 @@ key, e.g. ``task.load.mass_kg = -5: must be >= 0 kg (allowed range [0, 200] kg)`
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
-import types
 import typing
 from dataclasses import dataclass, field
 from importlib import resources
@@ -40,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from spinefem.errors import InputError
-from spinefem.parameters import param
+from spinefem.parameters import check, format_value, param, validate
 
 __all__ = [
     "CANONICAL_TASKS",
@@ -70,70 +68,6 @@ CANONICAL_TASKS = {
 
 
 # ------------------------------------------------------------------------------------------------
-# Validation shared by direct construction (__post_init__) and by the dict/TOML builder.
-
-
-def _fmt(value: Any) -> str:
-    """A value as a user typed it: 50 for 50.0, 'text' for strings, true/false for booleans."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        return f"{value:g}"
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _check_leaf(key: str, value: Any, tp: Any, meta: typing.Mapping[str, Any]) -> Any:
-    """Validate one leaf value against its type and metadata; return it (ints made floats)."""
-    unit = meta.get("unit", "-")
-    unit_txt = f" {unit}" if unit not in ("", "-") else ""
-    unit_paren = f" (in {unit})" if unit_txt else ""
-    union = isinstance(tp, types.UnionType) or typing.get_origin(tp) is typing.Union
-    allowed = typing.get_args(tp) if union else (tp,)
-    if value is None:
-        if type(None) in allowed:
-            return None
-        raise InputError(f"{key} = None: must be set")
-    if float in allowed:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(f"{key} = {_fmt(value)}: must be a number{unit_paren}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise InputError(f"{key} = {_fmt(value)}: must be a finite number{unit_paren}")
-        lo, hi = meta.get("bounds", (-math.inf, math.inf))
-        rng = f"(allowed range [{lo:g}, {hi:g}]{unit_txt})"
-        if value < lo:
-            raise InputError(f"{key} = {_fmt(value)}: must be >= {lo:g}{unit_txt} {rng}")
-        if value > hi:
-            raise InputError(f"{key} = {_fmt(value)}: must be <= {hi:g}{unit_txt} {rng}")
-        return value
-    if str in allowed:
-        if not isinstance(value, str):
-            raise InputError(f"{key} = {_fmt(value)}: must be a string")
-        choices = meta.get("choices")
-        if choices is not None and value not in choices:
-            raise InputError(f"{key} = {value!r}: must be one of {', '.join(choices)}")
-        return value
-    raise InputError(f"{key} = {_fmt(value)}: unsupported type")  # pragma: no cover
-
-
-def _validate_fields(obj: Any) -> None:
-    """Check every leaf field of a dataclass instance (called from ``__post_init__``)."""
-    hints = typing.get_type_hints(type(obj))
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        if dataclasses.is_dataclass(hints[f.name]):
-            if not isinstance(value, hints[f.name]):
-                raise InputError(f"{f.name} = {_fmt(value)}: must be a {hints[f.name].__name__}")
-            continue
-        if f.name == "postures":
-            continue
-        checked = _check_leaf(f.name, value, hints[f.name], f.metadata)
-        if type(checked) is not type(value):  # an int given for a float field
-            object.__setattr__(obj, f.name, checked)
-
-
-# ------------------------------------------------------------------------------------------------
 # The task description.
 
 
@@ -156,7 +90,7 @@ class Worker:
                               bounds=(1300.0, 2200.0), doc="standing height")
 
     def __post_init__(self) -> None:
-        _validate_fields(self)
+        validate(self)
 
 
 @dataclass(frozen=True)
@@ -176,7 +110,7 @@ class Load:
                       doc="shoulder or hand for the shoulder and one_hand_side holds")
 
     def __post_init__(self) -> None:
-        _validate_fields(self)
+        validate(self)
 
 
 @dataclass(frozen=True)
@@ -205,7 +139,7 @@ class Posture:
                              doc="axial twist of the trunk, positive to the left")
 
     def __post_init__(self) -> None:
-        _validate_fields(self)
+        validate(self)
 
 
 @dataclass(frozen=True)
@@ -215,19 +149,18 @@ class Task:
     name: str = param("", "-", "task input", doc="free-text description")
     worker: Worker = field(default_factory=Worker)
     load: Load = field(default_factory=Load)
-    postures: tuple[Posture, ...] = field(default=(Posture(),),
-                                          metadata={"unit": "-", "source": "task input",
-                                                    "doc": "one posture or a whole lift"})
+    postures: tuple[Posture, ...] = param((Posture(),), "-", "task input",
+                                          doc="one posture or a whole lift")
 
     def __post_init__(self) -> None:
-        _validate_fields(self)
         if isinstance(self.postures, Posture):
             object.__setattr__(self, "postures", (self.postures,))
         if not isinstance(self.postures, tuple) or not self.postures:
             raise InputError("task.posture: must be one posture or a non-empty sequence")
         for i, p in enumerate(self.postures):
             if not isinstance(p, Posture):
-                raise InputError(f"task.posture[{i}] = {_fmt(p)}: must be a Posture")
+                raise InputError(f"task.posture[{i}] = {format_value(p)}: must be a Posture")
+        validate(self)
 
     @property
     def posture(self) -> Posture:
@@ -281,14 +214,14 @@ class Task:
 
 def _build(cls: type, data: Any, prefix: str) -> Any:
     if not isinstance(data, dict):
-        raise InputError(f"{prefix} = {_fmt(data)}: must be a table")
+        raise InputError(f"{prefix} = {format_value(data)}: must be a table")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise InputError(f"{prefix}.{unknown[0]}: unknown key; known keys: "
                          f"{', '.join(sorted(fields))}")
-    kwargs = {name: _check_leaf(f"{prefix}.{name}", value, hints[name], fields[name].metadata)
+    kwargs = {name: check(f"{prefix}.{name}", value, hints[name], fields[name].metadata)
               for name, value in data.items()}
     return cls(**kwargs)
 
@@ -299,18 +232,18 @@ def parse_task(data: dict[str, Any]) -> Task:
     A top-level ``[task]`` table is accepted too (the task inside a larger configuration).
     """
     if not isinstance(data, dict):
-        raise InputError(f"task = {_fmt(data)}: must be a table")
+        raise InputError(f"task = {format_value(data)}: must be a table")
     if set(data) == {"task"}:
         data = data["task"]
         if not isinstance(data, dict):
-            raise InputError(f"task = {_fmt(data)}: must be a table")
+            raise InputError(f"task = {format_value(data)}: must be a table")
     known = ("name", "worker", "load", "posture")
     unknown = sorted(set(data) - set(known))
     if unknown:
         raise InputError(f"task.{unknown[0]}: unknown key; known keys: {', '.join(known)}")
     kwargs: dict[str, Any] = {}
     if "name" in data:
-        kwargs["name"] = _check_leaf("task.name", data["name"], str, {})
+        kwargs["name"] = check("task.name", data["name"], str)
     if "worker" in data:
         kwargs["worker"] = _build(Worker, data["worker"], "task.worker")
     if "load" in data:
@@ -325,7 +258,7 @@ def parse_task(data: dict[str, Any]) -> Task:
             kwargs["postures"] = tuple(_build(Posture, p, f"task.posture[{i}]")
                                        for i, p in enumerate(raw))
         else:
-            raise InputError(f"task.posture = {_fmt(raw)}: must be a table or an array of "
+            raise InputError(f"task.posture = {format_value(raw)}: must be a table or an array of "
                              "tables")
     return Task(**kwargs)
 

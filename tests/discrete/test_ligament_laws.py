@@ -204,7 +204,7 @@ def test_parameter_metadata_and_config_schema(cls):
     if cls is not TabulatedLaw:  # tuple-valued tables are not flat TOML leaves
         law = config.build(cls, {})
         assert law == cls()
-        with pytest.raises(InputError, match="out of range"):
+        with pytest.raises(InputError, match=r"must be >= .*\(allowed range \["):
             config.build(cls, {dataclasses.fields(cls)[0].name: -1})
 
 

@@ -193,7 +193,9 @@ def test_defaults_are_the_seed_paper_table_1():
     assert (b.E, b.nu) == (1000.0, 0.3)
     for cls in (Annulus, Nucleus, BonyEndplate, FibreCoefficients, AnnulusSectors):
         for f in dataclasses.fields(cls):
-            assert {"unit", "source", "bounds"} <= set(f.metadata), (cls, f.name)
+            assert {"unit", "source"} <= set(f.metadata), (cls, f.name)
+            if not dataclasses.is_dataclass(f.default):  # a nested set checks its own fields
+                assert "bounds" in f.metadata or "choices" in f.metadata, (cls, f.name)
 
 
 @pytest.mark.parametrize(("make", "name"), [

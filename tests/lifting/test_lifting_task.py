@@ -97,7 +97,7 @@ def test_task_from_options():
 
 @pytest.mark.parametrize("change, message", [
     ({"load": {"mass_kg": -5}}, "task.load.mass_kg = -5: must be >= 0 kg"),
-    ({"load": {"mass_kg": 1e4}}, "task.load.mass_kg = 10000: must be <= 200 kg"),
+    ({"load": {"mass_kg": 1e4}}, "task.load.mass_kg = 10000.0: must be <= 200 kg"),
     ({"load": {"mass_kg": "heavy"}}, "task.load.mass_kg = 'heavy': must be a number"),
     ({"load": {"hold": "teeth"}}, "task.load.hold = 'teeth': must be one of"),
     ({"load": {"weight": 3}}, "task.load.weight: unknown key"),
