@@ -3,8 +3,8 @@
     python -m spinefem.forms.benchmark [--element Q1P0|P2P1]
 
 The full set is what the segment model compiles: the total potential, residual and tangent of
-two discs (L4-L5 and L5-S1, each with seven annulus sectors, the nucleus and two bony
-endplates: 20 cell tags, 3 distinct materials), with P1 fibre fields and DG0 sector fields, plus
+two discs (L4-L5 and L5-S1, each with eight annulus regions, the nucleus and two bony
+endplates: 22 cell tags, 3 distinct materials), with P1 fibre fields and DG0 sector fields, plus
 the nucleus pressure and volume diagnostics. Each measurement runs in a fresh process, so the
 cached figure is what a new run pays when the JIT cache on disk is warm.
 """
@@ -20,10 +20,6 @@ import time
 
 import spinefem  # noqa: F401  (orders the FEniCSx stack before dolfinx)
 
-LEVELS = ("L4-L5", "L5-S1")
-ANNULUS = {1: "anterior", 2: "antero_lateral", 3: "antero_lateral", 4: "lateral",
-           5: "lateral", 6: "postero_lateral", 7: "postero_lateral", 8: "posterior"}
-
 
 def compile_once(cache_dir: str, element: str) -> dict[str, float]:
     """Build the segment's forms on a small tagged box and compile them; return timings (s)."""
@@ -34,6 +30,7 @@ def compile_once(cache_dir: str, element: str) -> dict[str, float]:
 
     from spinefem.forms import Annulus, BonyEndplate, Nucleus
     from spinefem.forms.mixed import MixedFormulation
+    from spinefem.geometry.tags import ANNULUS, LEVELS, Region, tag
 
     mesh = dolfinx.mesh.create_box(MPI.COMM_WORLD, [[0, 0, 0], [40, 30, 24]], [8, 6, 6],
                                    dolfinx.mesh.CellType.hexahedron)
@@ -42,23 +39,24 @@ def compile_once(cache_dir: str, element: str) -> dict[str, float]:
     mid = dolfinx.mesh.compute_midpoints(mesh, 3, cells)
     level = (mid[:, 2] > 12).astype(np.int32)              # two discs stacked in z
     zl = mid[:, 2] - 12 * level
-    region = np.where(zl < 2, 10, np.where(zl > 10, 11, 9))  # endplates caudal/cranial, nucleus
-    sector = 1 + np.floor(mid[:, 0] / 5).astype(np.int32)    # 8 annulus regions along x
-    annulus = (mid[:, 1] < 10) & (region == 9)
+    region = np.where(zl < 2, Region.ENDPLATE_CAUDAL,
+                      np.where(zl > 10, Region.ENDPLATE_CRANIAL, Region.NUCLEUS))
+    sector = np.array(ANNULUS)[np.floor(mid[:, 0] / 5).astype(np.int32)]  # 8 regions along x
+    annulus = (mid[:, 1] < 10) & (region == Region.NUCLEUS)
     region = np.where(annulus, sector, region)
-    values = 100 * (level + 1) + region
-    tags = dolfinx.mesh.meshtags(mesh, 3, cells, values.astype(np.int32))
+    values = np.array([tag(LEVELS[lv], Region(r)) for lv, r in zip(level, region, strict=True)],
+                      dtype=np.int32)
+    tags = dolfinx.mesh.meshtags(mesh, 3, cells, values)
 
     materials, sectors = {}, {}
     annulus_mat, nucleus, endplate = Annulus(), Nucleus(), BonyEndplate()
-    for li in range(len(LEVELS)):
-        base = 100 * (li + 1)
-        for r, name in ANNULUS.items():
-            materials[base + r] = annulus_mat
-            sectors[base + r] = name
-        materials[base + 9] = nucleus
-        materials[base + 10] = endplate
-        materials[base + 11] = endplate
+    for level in LEVELS:
+        for r in ANNULUS:
+            materials[tag(level, r)] = annulus_mat
+            sectors[tag(level, r)] = r.name
+        materials[tag(level, Region.NUCLEUS)] = nucleus
+        materials[tag(level, Region.ENDPLATE_CRANIAL)] = endplate
+        materials[tag(level, Region.ENDPLATE_CAUDAL)] = endplate
     V3 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1, (3,)))
     f1, f2 = dolfinx.fem.Function(V3), dolfinx.fem.Function(V3)
     f1.interpolate(lambda x: np.vstack([0.906 + 0 * x[0], 0 * x[0], 0.423 + 0 * x[0]]))
@@ -72,7 +70,7 @@ def compile_once(cache_dir: str, element: str) -> dict[str, float]:
     mf.compile()
     out["energy+residual+jacobian"] = time.perf_counter() - t0
     t1 = time.perf_counter()
-    mf.hydrostatic_pressure([100 * (li + 1) + 9 for li in range(len(LEVELS))])  # + volume form
+    mf.hydrostatic_pressure([tag(level, Region.NUCLEUS) for level in LEVELS])  # + volume form
     out["pressure+volume"] = time.perf_counter() - t1
     out["total"] = time.perf_counter() - t0
     return out

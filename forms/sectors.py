@@ -17,10 +17,15 @@ import dolfinx
 
 from spinefem.errors import InputError
 from spinefem.forms.materials import AnnulusSectors
+from spinefem.geometry.tags import SECTOR_KEYS, sector_of
 
 
 class Sector(enum.StrEnum):
-    """The five annulus sectors; values are the field names of :class:`AnnulusSectors`."""
+    """The five annulus sectors; values are the field names of :class:`AnnulusSectors`.
+
+    They are the identifier spelling (:data:`spinefem.geometry.tags.SECTOR_KEYS`) of the
+    geometry's sectors, in the same order (a test holds the three together).
+    """
 
     ANTERIOR = "anterior"
     ANTERO_LATERAL = "antero_lateral"
@@ -32,17 +37,12 @@ class Sector(enum.StrEnum):
 def sector_from_name(name: str) -> Sector:
     """Return the sector of a region name such as ``"ANNULUS_ANTEROLATERAL_LEFT"``.
 
-    Accepts upper/lower case, with or without ``ANNULUS_`` and ``_LEFT``/``_RIGHT``, and with or
-    without the hyphen/underscore in antero-/postero-lateral.
+    Accepts every spelling :func:`spinefem.geometry.tags.sector_of` reads: upper/lower case,
+    with or without ``ANNULUS_`` and ``_LEFT``/``_RIGHT``, and with a hyphen, an underscore or
+    nothing in antero-/postero-lateral.
     """
-    key = name.lower().replace("-", "_")
-    for prefix in ("annulus_",):
-        key = key.removeprefix(prefix)
-    for suffix in ("_left", "_right"):
-        key = key.removesuffix(suffix)
-    key = {"anterolateral": "antero_lateral", "posterolateral": "postero_lateral"}.get(key, key)
     try:
-        return Sector(key)
+        return Sector(SECTOR_KEYS[sector_of(name)])
     except ValueError:
         raise InputError(
             f"region {name!r} names no annulus sector ({', '.join(s.value for s in Sector)})"

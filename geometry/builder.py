@@ -26,7 +26,7 @@ from .grid import DiscGrid, MeshDivisions, build_disc_grid
 from .landmarks import Landmarks, build_landmarks
 from .placement import level_frames
 from .quality import DOLFINX_TO_GMSH, hex_volumes, scaled_jacobians
-from .tags import ANNULUS, LEVELS, SECTORS, Region, Surface, name, tag
+from .tags import ANNULUS, LEVELS, SECTORS, Region, Surface, level_number, name, tag
 
 __all__ = ["SegmentMesh", "build_segment"]
 
@@ -200,7 +200,7 @@ def mesh_report(segmesh: SegmentMesh) -> dict[str, Any]:
     f_own = ft.values[ft.indices < n_owned_f]
     out: dict[str, Any] = {}
     for level in segmesh.levels:
-        mine = (values // 100) == (LEVELS.index(level) + 1)
+        mine = level_number(values) == LEVELS.index(level)
         xl = frames[level].to_local(x[mine].reshape(-1, 3)).reshape(-1, 8, 3)
         vl = values[mine]
         region_cells, region_vol = {}, {}

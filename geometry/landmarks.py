@@ -36,6 +36,7 @@ import numpy as np
 from .anatomy import SegmentAnatomy
 from .outline import Curve
 from .placement import BODIES, LEVEL_BODIES, Frame, body_frames, level_frames
+from .tags import LEVELS
 
 __all__ = ["LIGAMENTS", "FacetSpring", "Landmarks", "LigamentFibre", "build_landmarks"]
 
@@ -149,7 +150,7 @@ def _sources(anatomy: SegmentAnatomy) -> dict[str, str]:
     return out
 
 
-def build_landmarks(anatomy: SegmentAnatomy, levels: tuple[str, ...] = ("L4-L5", "L5-S1")
+def build_landmarks(anatomy: SegmentAnatomy, levels: tuple[str, ...] = LEVELS
                     ) -> Landmarks:
     """Compute the landmarks of the given levels (see the module docstring for the rules)."""
     a = anatomy

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .grid import DiscGrid
-from .tags import ANNULUS, Region
+from .tags import ANNULUS, SECTORS, Region
 
 __all__ = ["plot_cross_section"]
 
@@ -46,11 +46,8 @@ def plot_cross_section(grid: DiscGrid, path: str | Path, title: str = "") -> Pat
     ax.set_xlabel("x (mm, anterior)")
     ax.set_ylabel("y (mm, left)")
     ax.set_title(title or "disc cross-section")
-    names = {Region.NUCLEUS: "nucleus", Region.ANNULUS_ANTERIOR: "anterior",
-             Region.ANNULUS_ANTEROLATERAL_LEFT: "antero-lateral",
-             Region.ANNULUS_LATERAL_LEFT: "lateral",
-             Region.ANNULUS_POSTEROLATERAL_LEFT: "postero-lateral",
-             Region.ANNULUS_POSTERIOR: "posterior"}
+    # the nucleus and each sector once, coloured as its first region
+    names = {Region.NUCLEUS: "nucleus", **{regions[0]: s for s, regions in SECTORS.items()}}
     handles = [Patch(facecolor=_COLOURS[r], edgecolor="k", label=n) for r, n in names.items()
                if r == Region.NUCLEUS or r in ANNULUS]
     ax.legend(handles=handles, loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8)

@@ -4,15 +4,27 @@ Both discs live in one mesh. A cell or facet of level ``i`` (0 for L4-L5, 1 for 
 
     tag(level, member) = 100 * (i + 1) + int(member)
 
-with ``member`` a :class:`Region` (cells) or a :class:`Surface` (facets). Use :func:`tag` and
-:func:`decode`; never write tag literals elsewhere.
+with ``member`` a :class:`Region` (cells) or a :class:`Surface` (facets). Use :func:`tag`,
+:func:`decode`, :func:`level_number` and :func:`member_code`; never write tag literals or the
+stride 100 elsewhere.
+
+The annulus sectors of the seed paper (its Fig. 3) are named here once, in :data:`SECTORS`
+("antero-lateral", the name results are keyed by). Where a sector must be a Python identifier
+(the fields of :class:`spinefem.forms.AnnulusSectors`, configuration keys) it is spelled as in
+:data:`SECTOR_KEYS` ("antero_lateral"); the regions keep their enum names
+(``ANNULUS_ANTEROLATERAL_LEFT``). :func:`sector_of` reads any of these spellings.
 """
 
 from __future__ import annotations
 
 from enum import IntEnum
+from typing import TYPE_CHECKING
 
-__all__ = ["ANNULUS", "LEVELS", "SECTORS", "Region", "Surface", "decode", "tag"]
+if TYPE_CHECKING:
+    import numpy as np
+
+__all__ = ["ANNULUS", "LEVELS", "SECTORS", "SECTOR_KEYS", "Region", "Surface", "decode",
+           "level_number", "member_code", "sector_of", "tag"]
 
 #: The disc levels of the segment, cranial first.
 LEVELS: tuple[str, ...] = ("L4-L5", "L5-S1")
@@ -62,6 +74,29 @@ SECTORS: dict[str, tuple[Region, ...]] = {
 #: Every annulus region, in sector order.
 ANNULUS: tuple[Region, ...] = tuple(r for regs in SECTORS.values() for r in regs)
 
+#: The identifier spelling of each sector (field names of parameter tables, configuration keys).
+SECTOR_KEYS: dict[str, str] = {s: s.replace("-", "_") for s in SECTORS}
+
+
+def sector_of(name: str | Region) -> str:
+    """The sector (a key of :data:`SECTORS`) of a region, or of a region or sector name.
+
+    Any case, with or without ``annulus_`` and ``_left``/``_right``, with a hyphen, an underscore
+    or nothing in antero-/postero-lateral: ``"ANNULUS_ANTEROLATERAL_LEFT"``, ``"antero_lateral"``
+    and ``"antero-lateral"`` are all the antero-lateral sector. ValueError if it names none.
+    """
+    if isinstance(name, Region):
+        for sector, regions in SECTORS.items():
+            if name in regions:
+                return sector
+        raise ValueError(f"region {name.name} belongs to no annulus sector")
+    key = str(name).lower().replace("-", "").replace("_", "").removeprefix("annulus")
+    key = key.removesuffix("left").removesuffix("right")
+    for sector in SECTORS:
+        if sector.replace("-", "") == key:
+            return sector
+    raise ValueError(f"{name!r} names no annulus sector ({', '.join(SECTORS)})")
+
 
 def tag(level: str, member: Region | Surface) -> int:
     """Return the mesh tag of a region or surface of a level: 100 * (level index + 1) + member."""
@@ -82,6 +117,16 @@ def decode(value: int) -> tuple[str, Region | Surface]:
     if code in Surface._value2member_map_:
         return LEVELS[index - 1], Surface(code)
     raise ValueError(f"tag {value} has no region or surface code {code}")
+
+
+def level_number[T: (int, "np.ndarray")](value: T) -> T:
+    """The level index (0 for L4-L5, 1 for L5-S1) of a tag or of an array of tags."""
+    return value // _STRIDE - 1
+
+
+def member_code[T: (int, "np.ndarray")](value: T) -> T:
+    """The Region or Surface code of a tag or of an array of tags (an int, not the enum)."""
+    return value % _STRIDE
 
 
 def name(member: Region | Surface) -> str:

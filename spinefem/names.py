@@ -1,4 +1,7 @@
-"""Load directions, stages of the step-wise protocol and the points a load ramp must record.
+"""The names spinefem knows: levels, segments, load directions, stages, sectors, record points.
+
+Each is defined once, here or (levels, sectors) in :mod:`spinefem.geometry.tags`, whose tag
+numbers depend on them; outside the geometry they are imported from here.
 
 Axes (right-handed): x anterior, y left, z cranial. A direction is a rotation of the cranial
 vertebra relative to the caudal one about a primary axis, positive in the named sense:
@@ -24,12 +27,14 @@ from __future__ import annotations
 import numpy as np
 
 from spinefem.errors import InputError
-from spinefem.io.experiments import DIRECTIONS, LEVELS, STAGES
+from spinefem.geometry.tags import LEVELS, SECTOR_KEYS, SECTORS
 
 __all__ = [
     "DIRECTIONS",
     "LEVELS",
     "RECORD_MOMENTS_NM",
+    "SECTORS",
+    "SECTOR_KEYS",
     "SEGMENTS",
     "STAGES",
     "direction_axis",
@@ -42,6 +47,13 @@ __all__ = [
     "ramp_fractions",
     "segment_levels",
 ]
+
+#: The six load directions (signs and axes in the table above).
+DIRECTIONS = ("flexion", "extension", "lateral_bending_left", "lateral_bending_right",
+              "axial_rotation_left", "axial_rotation_right")
+
+#: The stages of the step-wise protocol, in order (each adds one structure).
+STAGES = ("annulus_only", "disc", "ALL", "PLL", "facets", "CL", "LF", "ISL", "SSL", "intact")
 
 _AXES = {
     "flexion": (1, +1.0), "extension": (1, -1.0),

@@ -24,16 +24,14 @@ from importlib import resources
 from pathlib import Path
 
 from spinefem.errors import InputError
+from spinefem.names import DIRECTIONS, LEVELS, STAGES
 
 __all__ = ["DIRECTIONS", "LEVELS", "NOT_SHIPPED_ROM", "STAGES", "PressureTarget", "RomPoint",
            "load_rom_csv", "missing_rom_note", "pressure_targets", "shipped_rom"]
+# DIRECTIONS, LEVELS and STAGES are defined in spinefem.names (re-exported here).
 
-DIRECTIONS = ("flexion", "extension", "lateral_bending_left", "lateral_bending_right",
-              "axial_rotation_left", "axial_rotation_right")
 SIDELESS = {"lateral_bending": ("lateral_bending_left", "lateral_bending_right"),
             "axial_rotation": ("axial_rotation_left", "axial_rotation_right")}
-LEVELS = ("L4-L5", "L5-S1")
-STAGES = ("annulus_only", "disc", "ALL", "PLL", "facets", "CL", "LF", "ISL", "SSL", "intact")
 
 SHIPPED_ROM = {
     "intact": ("rom_intact_L4L5_yamamoto1989.csv", "Yamamoto et al. 1989, Spine 14:1256"),

@@ -54,12 +54,12 @@ import numpy as np
 from spinefem.errors import InputError
 from spinefem.mechanics import kinematics
 from spinefem.mechanics.bodies import PointElement
+from spinefem.names import LEVELS
 from spinefem.parameters import check, param, validate
 
 log = logging.getLogger(__name__)
 
 LIGAMENT_NAMES: tuple[str, ...] = ("ALL", "PLL", "LF", "CL", "ISL", "SSL", "ITL")
-LEVELS: tuple[str, ...] = ("L4-L5", "L5-S1")
 DATASETS: tuple[str, ...] = ("remus2021", "bilinear", "pintar1992")
 DEFAULT_DATASET = "remus2021"
 

@@ -64,6 +64,7 @@ from mpi4py import MPI
 import numpy as np
 
 from spinefem.errors import ConvergenceError, InputError
+from spinefem.names import LEVELS
 from spinefem.occupational.loadmodel import LoadModelParameters, PostureLoads, loads_for_task
 from spinefem.occupational.task import Task
 from spinefem.parameters import param, validate
@@ -80,7 +81,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-LEVELS = ("L4-L5", "L5-S1")
 #: how the error of a posture stopped by the time budget begins (--resume continues it)
 TIMED_OUT = "stopped by the time budget"
 #: load fractions every posture ramp lands on (results recorded, states saved for --resume)

@@ -76,11 +76,11 @@ from typing import Any
 import numpy as np
 
 from spinefem.errors import InputError
+from spinefem.names import LEVELS
 from spinefem.occupational.task import Load, Posture, Task, Worker
 from spinefem.parameters import param, validate
 
 __all__ = [
-    "LEVELS",
     "Anthropometry",
     "LevelLoads",
     "LoadModelParameters",
@@ -94,8 +94,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-LEVELS = ("L4-L5", "L5-S1")
 
 # Standard acceleration of gravity (3rd CGPM, 1901), in m/s^2: weights in N from masses in kg.
 G = 9.80665

@@ -152,6 +152,18 @@ def test_sector_names_from_region_names():
         sector_from_name("NUCLEUS")
 
 
+def test_one_spelling_of_the_sectors():
+    """The forms' sector identifiers are the geometry's sectors in their identifier spelling."""
+    import dataclasses
+
+    from spinefem.geometry.tags import SECTOR_KEYS, SECTORS
+
+    keys = list(SECTOR_KEYS.values())
+    assert [s.value for s in Sector] == keys
+    assert [f.name for f in dataclasses.fields(AnnulusSectors)] == keys
+    assert [sector_from_name(s) for s in SECTORS] == list(Sector)
+
+
 def test_mixed_formulation_checks_inputs_before_building():
     mesh = hex_cube(1)
     tags = halves(mesh)

@@ -162,7 +162,7 @@ def test_discs_placed_around_l5(segment, report):
     assert tilt["L5-S1"] > tilt["L4-L5"] > 0.0
     # the two discs are separate bodies: nothing of L4-L5 below L5's centre plane
     values = segment.cell_tags.values
-    cells = segment.cell_tags.indices[(values // 100) == 1]
+    cells = segment.cell_tags.indices[T.level_number(values) == 0]
     geom = dolfinx.mesh.entities_to_geometry(mesh, 3, cells)
     assert np.all(l5.to_local(mesh.geometry.x[geom.ravel()])[:, 2] > 0.0)
 

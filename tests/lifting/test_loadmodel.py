@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from spinefem.names import LEVELS
 from spinefem.occupational.loadmodel import (
-    LEVELS,
     G,
     LoadModelParameters,
     SpineAlignment,
