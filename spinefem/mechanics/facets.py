@@ -40,7 +40,8 @@ import numpy as np
 
 from spinefem.errors import InputError
 from spinefem.mechanics import kinematics
-from spinefem.mechanics.ligaments import BodyQ, Forces, Tangents, _body_q, _points, toe_linear
+from spinefem.mechanics.ligaments.element import BodyQ, Forces, Tangents, as_points, body_dofs
+from spinefem.mechanics.ligaments.laws import toe_linear
 from spinefem.parameters import param, validate
 
 log = logging.getLogger(__name__)
@@ -96,7 +97,7 @@ class _FacetSet:
         self.tip = ref_caudal + normal  # rigid image minus that of Xb gives n = R N
 
     def _geometry(self, q_by_body: BodyQ):
-        qd, qc = _body_q(q_by_body, self.caudal), _body_q(q_by_body, self.cranial)
+        qd, qc = body_dofs(q_by_body, self.caudal), body_dofs(q_by_body, self.cranial)
         xd = kinematics.rigid_map(qd, self.pd, self.xbd)
         xc = kinematics.rigid_map(qc, self.pc, self.xbc)
         n = kinematics.rigid_map(qd, self.tip, self.xbd) - (self.xbd + qd[:3])
@@ -168,11 +169,11 @@ class FacetSpring:
         for attr, value in (("point_caudal", self.point_caudal), ("point_cranial", pc),
                             ("reference_caudal", self.reference_caudal),
                             ("reference_cranial", self.reference_cranial)):
-            p = _points(value, f"{what} {attr}")
+            p = as_points(value, f"{what} {attr}")
             if p.shape != (1, 3):
                 raise InputError(f"{what}: {attr} must be one point (3,), got {p.shape}")
             object.__setattr__(self, attr, p[0])
-        n = _unit(_points(self.normal, f"{what} normal"), what)
+        n = _unit(as_points(self.normal, f"{what} normal"), what)
         if n.shape != (1, 3):
             raise InputError(f"{what}: normal must be one vector (3,)")
         object.__setattr__(self, "normal", n[0])
@@ -248,13 +249,13 @@ class FacetJoint:
         ``law`` is the law of every spring (default FacetLaw()); ``laws`` overrides it per label.
         ``points_cranial`` (m, 3): separate cranial points (default the same points).
         """
-        pts = _points(points, f"facets {level} points")
-        nrm = _points(normals, f"facets {level} normals")
+        pts = as_points(points, f"facets {level} points")
+        nrm = as_points(normals, f"facets {level} normals")
         labels = list(labels)
         if not (len(pts) == len(nrm) == len(labels)):
             raise InputError(f"facets {level}: {len(pts)} points, {len(nrm)} normals and "
                              f"{len(labels)} labels must match")
-        pcr = None if points_cranial is None else _points(points_cranial, f"facets {level}")
+        pcr = None if points_cranial is None else as_points(points_cranial, f"facets {level}")
         if pcr is not None and pcr.shape != pts.shape:
             raise InputError(f"facets {level}: points_cranial shape {pcr.shape} != {pts.shape}")
         laws = dict(laws or {})
