@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
                                   cache, "--element", args.element],
                                  capture_output=True, text=True, check=True)
             results[label] = json.loads(run.stdout.strip().splitlines()[-1])
-    targets = {"cold": 30.0, "cached": 2.0}  # issue 4/10 targets, seconds
+    targets = {"cold": 30.0, "cached": 2.0}  # the speed targets, seconds
     for label, t in results.items():
         parts = ", ".join(f"{k} {v:.2f} s" for k, v in t.items())
         verdict = "meets" if t["total"] < targets[label] else "MISSES"

@@ -17,7 +17,7 @@ axial_rotation_left      +z         +1
 axial_rotation_right     +z         -1
 =======================  =========  =====
 
-Stages each add one structure to the one before (design notes): ``annulus_only`` (annulus and
+Stages each add one structure to the one before: ``annulus_only`` (annulus and
 endplates, the nucleus a cavity), ``disc`` (+ nucleus), ``ALL``, ``PLL``, ``facets`` (vertebral
 arches with the facet contact springs), ``CL``, ``LF``, ``ISL``, ``SSL``, ``intact`` (+ ITL).
 """
@@ -61,7 +61,7 @@ _AXES = {
     "axial_rotation_left": (2, +1.0), "axial_rotation_right": (2, -1.0),
 }
 
-#: Moments (N*m) every pure-moment ramp records exactly (issue: 1, 2.5, 5, 7.5 and 10 N*m).
+#: Moments (N*m) every pure-moment ramp records exactly.
 RECORD_MOMENTS_NM = (1.0, 2.5, 5.0, 7.5, 10.0)
 
 #: Segments a study may load: name -> (levels, fixed body, loaded body).

@@ -306,46 +306,61 @@ def _same_rows(a: np.ndarray, b: np.ndarray, atol: float) -> bool:
 
 def _discrete_checks(seg: Any, atol: float) -> tuple[bool, str]:
     """(c) bodies, level frames, ligaments and facet springs (the same on every rank)."""
+    for checks in (_frame_failure, _ligament_failure, _facet_failure):
+        reason = checks(seg, atol)
+        if reason:
+            return False, reason
+    return True, ""
+
+
+def _frame_failure(seg: Any, atol: float) -> str:
+    """Why the bodies' reference points or the level frames are not symmetric ('' if they are)."""
     for name, body in seg.bodies.items():
         p = np.asarray(body.reference_point, dtype=float)
         if abs(p[1]) > atol:
-            return False, f"body {name}: reference point y = {p[1]:.6g} mm is off the " \
-                          f"mid-sagittal plane"
+            return f"body {name}: reference point y = {p[1]:.6g} mm is off the mid-sagittal plane"
     for lv, R in seg.level_rotation.items():
         if not _close(MIRROR @ R @ MIRROR, R, 1e-9):
-            return False, f"level {lv}: its frame does not commute with the reflection"
+            return f"level {lv}: its frame does not commute with the reflection"
+    return ""
+
+
+def _ligament_failure(seg: Any, atol: float) -> str:
+    """Why a ligament does not map onto its mirror ligament ('' if every one does)."""
     ligaments = {(e.level, e.name): e for e in seg.ligaments}
     for (lv, name), e in ligaments.items():
         m = ligaments.get((lv, mirror_name(name)))
         if m is None:
-            return False, f"ligament {lv} {name}: no mirror ligament {mirror_name(name)}"
+            return f"ligament {lv} {name}: no mirror ligament {mirror_name(name)}"
         if (m.body_a, m.body_b) != (e.body_a, e.body_b) or not _same_law(m.law, e.law):
-            return False, f"ligament {lv} {name}: bodies or law differ from its mirror " \
-                          f"{m.name}"
+            return f"ligament {lv} {name}: bodies or law differ from its mirror {m.name}"
         if not (_close(e.reference_a @ MIRROR, m.reference_a, atol)
                 and _close(e.reference_b @ MIRROR, m.reference_b, atol)):
-            return False, f"ligament {lv} {name}: reference points do not mirror"
+            return f"ligament {lv} {name}: reference points do not mirror"
         pairs = np.hstack([e.insertion_a @ MIRROR, e.insertion_b @ MIRROR])
         if not _same_rows(np.hstack([m.insertion_a, m.insertion_b]), pairs, atol):
-            return False, f"ligament {lv} {name}: the mirrored insertions are not those of " \
-                          f"{m.name}"
+            return f"ligament {lv} {name}: the mirrored insertions are not those of {m.name}"
+    return ""
+
+
+def _facet_failure(seg: Any, atol: float) -> str:
+    """Why a facet spring does not map onto its mirror spring ('' if every one does)."""
     springs = {(s.level, s.name): s for j in seg.facet_joints for s in j.springs}
     for (lv, name), s in springs.items():
         m = springs.get((lv, mirror_name(name)))
         if m is None:
-            return False, f"facet spring {lv} {name}: no mirror spring {mirror_name(name)}"
+            return f"facet spring {lv} {name}: no mirror spring {mirror_name(name)}"
         if (m.caudal, m.cranial) != (s.caudal, s.cranial):
-            return False, f"facet spring {lv} {name}: bodies differ from its mirror {m.name}"
+            return f"facet spring {lv} {name}: bodies differ from its mirror {m.name}"
         if not _same_law(m.law, s.law):
-            return False, f"facet spring {lv} {name}: law {s.law} differs from that of " \
-                          f"{m.name} ({m.law})"
+            return (f"facet spring {lv} {name}: law {s.law} differs from that of {m.name} "
+                    f"({m.law})")
         for attr in ("point_caudal", "point_cranial", "normal", "reference_caudal",
                      "reference_cranial"):
             tol = 1e-9 if attr == "normal" else atol
             if not _close(getattr(s, attr) @ MIRROR, getattr(m, attr), tol):
-                return False, f"facet spring {lv} {name}: {attr} does not mirror onto " \
-                              f"that of {m.name}"
-    return True, ""
+                return f"facet spring {lv} {name}: {attr} does not mirror onto that of {m.name}"
+    return ""
 
 
 def model_is_mirror_symmetric(seg: Any, tol: float = 1e-9) -> tuple[bool, str]:

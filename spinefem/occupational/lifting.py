@@ -444,6 +444,65 @@ class LiftingModel:
                 "level_rotation_deg": {lv: seg.level_rotation_deg(lv).tolist()
                                        for lv in seg.levels}}
 
+    def _start(self, posture: PostureLoads, resume: dict[str, Any] | None
+               ) -> tuple[list[dict[str, Any]], float, int]:
+        """Where a posture's ramp starts: (increments so far, load factor, iterations so far).
+
+        From the mark state of ``resume`` if it fits the model, else from the swollen state.
+        """
+        from spinefem.study.runner import load_mark_state
+
+        seg = self.seg
+        if resume is not None and load_mark_state(seg, resume["state_dir"]) is not None:
+            # the bodies' modes and loads, the followers and lambda are those of the mark
+            increments = [dict(r) for r in resume["increments"]]
+            lam0, its_before = float(resume["load_factor"]), int(resume["iterations"])
+            log.info("posture %d: continuing from lambda = %.4g", posture.index, lam0)
+            return increments, lam0, its_before
+        if resume is not None:
+            log.info("posture %d: the saved state does not fit this model (another number "
+                     "of ranks?); the posture starts again", posture.index)
+        seg.restore(self._swollen)
+        for n in ("L4", "L5"):
+            seg.bodies[n].free()
+        return [], 0.0, 0
+
+    def _load_path(self, applied: AppliedLoads) -> Callable[[float], None]:
+        """The loads at load factor lambda: followers over [0, c], the rest over [c, 1]."""
+        seg = self.seg
+        bodies = {n: seg.bodies[n] for n in ("L4", "L5")}
+        c = self.options.compression_first
+
+        def apply(lam: float) -> None:
+            lam_c = min(1.0, lam / c) if c > 0 else lam
+            lam_o = max(0.0, (lam - c) / (1.0 - c))
+            for i, lv in enumerate(seg.levels):
+                seg.followers[i].magnitude = lam_c * applied.follower_N[lv]
+            for n, b in bodies.items():
+                for k in range(3):
+                    b.load(k, lam_o * applied.force_N[n][k])
+                    b.load(3 + k, lam_o * applied.moment_Nmm[n][k])
+
+        return apply
+
+    def _recorder(self, increments: list[dict[str, Any]],
+                  callback: Callable[[dict[str, Any]], None] | None) -> Callable[[Any], None]:
+        """A solver callback that appends one row per converged increment (and passes it on)."""
+        seg = self.seg
+
+        def record(rec: Any) -> None:
+            row = {"load_factor": float(rec.load_factor), "iterations": int(rec.iterations)}
+            row.update({f"idp_{lv}_MPa": v for lv, v in seg.nucleus_pressure().items()})
+            for lv in seg.levels:
+                rot = seg.level_rotation_deg(lv)
+                row.update({f"rotation_{lv}_{a}_deg": float(r)
+                            for a, r in zip("xyz", rot, strict=True)})
+            increments.append(row)
+            if callback is not None:
+                callback(row)
+
+        return record
+
     def run_posture(self, posture: PostureLoads,
                     callback: Callable[[dict[str, Any]], None] | None = None,
                     deadline: float | None = None,
@@ -459,51 +518,14 @@ class LiftingModel:
         (``load_factor``, ``increments`` so far, ``iterations`` so far). ``resume``: such a
         ``progress`` plus ``state_dir``, a model state saved at that mark
         (:func:`spinefem.study.runner.save_mark_state`); the ramp continues from there, with the
-        same
-        numbers as an uninterrupted one (if the state does not fit, the posture starts again).
+        same numbers as an uninterrupted one (if the state does not fit, the posture starts
+        again).
         """
-        from spinefem.study.runner import load_mark_state
-
         seg = self.seg
         applied = self.loads(posture)
-        bodies = {n: seg.bodies[n] for n in ("L4", "L5")}
-        increments: list[dict[str, Any]] = []
-        lam0, its_before = 0.0, 0
-        if resume is not None and load_mark_state(seg, resume["state_dir"]) is not None:
-            # the bodies' modes and loads, the followers and lambda are those of the mark
-            increments = [dict(r) for r in resume["increments"]]
-            lam0, its_before = float(resume["load_factor"]), int(resume["iterations"])
-            log.info("posture %d: continuing from lambda = %.4g", posture.index, lam0)
-        else:
-            if resume is not None:
-                log.info("posture %d: the saved state does not fit this model (another number "
-                         "of ranks?); the posture starts again", posture.index)
-            seg.restore(self._swollen)
-            for b in bodies.values():
-                b.free()
-
-        c = self.options.compression_first
-
-        def apply(lam: float) -> None:
-            lam_c = min(1.0, lam / c) if c > 0 else lam
-            lam_o = max(0.0, (lam - c) / (1.0 - c))
-            for i, lv in enumerate(seg.levels):
-                seg.followers[i].magnitude = lam_c * applied.follower_N[lv]
-            for n, b in bodies.items():
-                for k in range(3):
-                    b.load(k, lam_o * applied.force_N[n][k])
-                    b.load(3 + k, lam_o * applied.moment_Nmm[n][k])
-
-        def record(rec) -> None:
-            row = {"load_factor": float(rec.load_factor), "iterations": int(rec.iterations)}
-            row.update({f"idp_{lv}_MPa": v for lv, v in seg.nucleus_pressure().items()})
-            for lv in seg.levels:
-                rot = seg.level_rotation_deg(lv)
-                row.update({f"rotation_{lv}_{a}_deg": float(r)
-                            for a, r in zip("xyz", rot, strict=True)})
-            increments.append(row)
-            if callback is not None:
-                callback(row)
+        increments, lam0, its_before = self._start(posture, resume)
+        apply = self._load_path(applied)
+        record = self._recorder(increments, callback)
 
         solver = seg.solver
         solver.load_factor = lam0

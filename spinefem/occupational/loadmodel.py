@@ -301,8 +301,9 @@ class LevelLoads:
         """Plain dict with N and N*m values.
 
         ``moment_Nm`` is the magnitude of the net external moment, ``moment_components_Nm`` its
-        signed components in the disc frame (design.md signs), ``residual_moment_Nm`` what the
-        muscles leave to the passive segment, ``disc_frame`` the rows e1, e2, e3 (global).
+        signed components in the disc frame (the signs of :mod:`spinefem.names`),
+        ``residual_moment_Nm`` what the muscles leave to the passive segment, ``disc_frame`` the
+        rows e1, e2, e3 (global).
         """
         m = self.moment_Nmm / 1000.0
         return {

@@ -21,7 +21,8 @@ In TOML a single posture is a table and a sequence is an array of tables::
 
 Angles: trunk flexion is the forward inclination of the trunk line (L5-S1 to C7-T1) from the
 vertical, positive forward (a rotation about +y); lateral lean is positive to the right (a
-rotation about +x); twist is positive to the left (a rotation about +z), as in design.md.
+rotation about +x); twist is positive to the left (a rotation about +z), as in
+:mod:`spinefem.names`.
 
 Every malformed task raises :class:`spinefem.errors.InputError` with one line naming the dotted
 key, e.g. ``task.load.mass_kg = -5: must be >= 0 kg (allowed range [0, 200] kg)``.
@@ -57,7 +58,7 @@ HOLDS = ("both_hands_front", "shoulder", "back", "one_hand_side")
 POSTURE_KINDS = ("stoop", "squat", "upright")
 SIDES = ("right", "left")
 
-# Canonical tasks of issue 8, shipped as TOML files in spinefem/data/.
+# The canonical tasks, shipped as TOML files in spinefem/data/.
 CANONICAL_TASKS = {
     "stoop_50kg": "task_stoop_50kg.toml",
     "squat_50kg": "task_squat_50kg.toml",
@@ -179,7 +180,7 @@ class Task:
 
     @classmethod
     def canonical(cls, name: str) -> Task:
-        """One of the canonical tasks of issue 8 (see :data:`CANONICAL_TASKS`)."""
+        """One of the canonical tasks (see :data:`CANONICAL_TASKS`)."""
         if name not in CANONICAL_TASKS:
             raise InputError(f"task: unknown canonical task {name!r}; known: "
                              f"{', '.join(CANONICAL_TASKS)}")
