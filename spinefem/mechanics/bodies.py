@@ -211,7 +211,9 @@ class FollowerForce:
         self.point_a = body_a.reference_point if point_a is None else np.asarray(point_a, float)
         self.point_b = body_b.reference_point if point_b is None else np.asarray(point_b, float)
 
-    def generalized_force_and_tangent(self, q_by_body):
+    def generalized_force_and_tangent(self, q_by_body: Mapping[str, np.ndarray]
+                                      ) -> tuple[dict[str, np.ndarray],
+                                                 dict[tuple[str, str], np.ndarray]]:
         """Return f = dE/dq and K = d2E/dq2 for E = P |x_b - x_a| (see the class docstring)."""
         a, b = self.body_a.name, self.body_b.name
         _, fa, fb, K = point_pair_force_and_tangent(

@@ -625,7 +625,7 @@ class RigidCoupling:
         f, _ = self._element_terms()
         return {b.name: f[i] for i, b in enumerate(self.bodies)}
 
-    def energy(self, form) -> float:
+    def energy(self, form: ufl.Form | fem.Form) -> float:
         """Assemble a scalar form on the current w and sum it over ranks."""
         if isinstance(form, ufl.Form):
             form = fem.form(form)

@@ -33,8 +33,9 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -273,7 +274,8 @@ class FacetJoint:
         return cls(name=name or f"facets {level}", level=level, springs=springs)
 
     @classmethod
-    def from_springs(cls, level: str, caudal, cranial, springs, law: FacetLaw | None = None,
+    def from_springs(cls, level: str, caudal: Any, cranial: Any, springs: Iterable[Any],
+                     law: FacetLaw | None = None,
                      laws: Mapping[str, FacetLaw] | None = None, prefix: str = "",
                      name: str | None = None) -> FacetJoint:
         """Springs from landmark records (e.g. ``spinefem.geometry.landmarks.FacetSpring``).

@@ -17,8 +17,10 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from spinefem.errors import InputError
 from spinefem.mechanics import kinematics
@@ -94,8 +96,8 @@ class Ligament:
         object.__setattr__(self, "_lref", lref)
 
     @classmethod
-    def between(cls, name: str, level: str, body_a, body_b, insertion_a, insertion_b,
-                law: LigamentLaw | None = None) -> Ligament:
+    def between(cls, name: str, level: str, body_a: Any, body_b: Any, insertion_a: ArrayLike,
+                insertion_b: ArrayLike, law: LigamentLaw | None = None) -> Ligament:
         """A ligament between two bodies with ``.name`` and ``.reference_point`` (RigidBody).
 
         ``law`` None: the default data set's law of ``name`` at ``level``.
@@ -106,7 +108,7 @@ class Ligament:
                    law=default_law(name, level) if law is None else law)
 
     @classmethod
-    def from_fibres(cls, name: str, level: str, caudal, cranial, fibres,
+    def from_fibres(cls, name: str, level: str, caudal: Any, cranial: Any, fibres: Iterable[Any],
                     law: LigamentLaw | None = None) -> Ligament:
         """A ligament from landmark fibres (objects with ``.caudal`` and ``.cranial`` points).
 

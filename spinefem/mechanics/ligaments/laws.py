@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from spinefem.errors import InputError
 from spinefem.names import LEVELS
@@ -60,7 +61,8 @@ _PINTAR = "Pintar et al. 1992 J Biomech 25:1351 (via AnyBody AMMR)"
 # 1-D shapes, vectorised over numpy arrays
 
 
-def toe_linear(s: np.ndarray, k, st) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def toe_linear(s: ArrayLike, k: ArrayLike, st: ArrayLike
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Quadratic toe then linear, zero for s <= 0: returns (F, dF/ds, int_0^s F ds).
 
     F = k s^2 / (2 st) for 0 < s < st;  F = k (s - st/2) for s >= st;  st = 0 gives F = k s.
@@ -231,13 +233,14 @@ class PintarLaw:
         """l0 = L (1 + reference_strain) (mm)."""
         return np.asarray(reference_length, dtype=float) * (1.0 + self.reference_strain)
 
-    def force(self, length, reference_length):
+    def force(self, length: ArrayLike, reference_length: ArrayLike
+              ) -> tuple[np.ndarray, np.ndarray]:
         """Force (N) and dF/dl (N/mm)."""
         d = np.asarray(length, dtype=float) - self.slack_length(reference_length)
         f, df, _ = toe_linear(d, self.stiffness, self.toe_elongation)
         return f, df
 
-    def energy(self, length, reference_length):
+    def energy(self, length: ArrayLike, reference_length: ArrayLike) -> np.ndarray:
         """int_{l0}^{l} F dl (N*mm)."""
         d = np.asarray(length, dtype=float) - self.slack_length(reference_length)
         return toe_linear(d, self.stiffness, self.toe_elongation)[2]
@@ -279,7 +282,7 @@ class TabulatedLaw:
         if np.any(np.diff(f) < 0.0):
             raise InputError(f"TabulatedLaw.force_values = {self.force_values} must not decrease")
 
-    def slack_length(self, reference_length):
+    def slack_length(self, reference_length: ArrayLike) -> np.ndarray:
         """l0 = L + elongation[0] (mm)."""
         return np.asarray(reference_length, dtype=float) + self.elongation[0]
 
@@ -288,12 +291,13 @@ class TabulatedLaw:
         b, v = np.array(self.elongation), np.array(self.force_values)
         return piecewise_linear(d, b, v, (v[-1] - v[-2]) / (b[-1] - b[-2]))
 
-    def force(self, length, reference_length):
+    def force(self, length: ArrayLike, reference_length: ArrayLike
+              ) -> tuple[np.ndarray, np.ndarray]:
         """Force (N) and dF/dl (N/mm)."""
         f, df, _ = self._eval(length, reference_length)
         return f, df
 
-    def energy(self, length, reference_length):
+    def energy(self, length: ArrayLike, reference_length: ArrayLike) -> np.ndarray:
         """int_{l0}^{l} F dl (N*mm)."""
         return self._eval(length, reference_length)[2]
 
