@@ -75,7 +75,8 @@ SEGMENTS = {
 _ADDED = {"annulus_only": "annulus", "disc": "nucleus", "ALL": "ALL", "PLL": "PLL",
           "facets": "facets", "CL": "CL", "LF": "LF", "ISL": "ISL", "SSL": "SSL",
           "intact": "ITL"}
-LIGAMENTS = ("ALL", "PLL", "CL", "LF", "ISL", "SSL", "ITL")
+#: The ligaments, in the order the stages add them.
+LIGAMENTS = tuple(part for part in _ADDED.values() if part not in ("annulus", "nucleus", "facets"))
 
 
 def direction_axis(direction: str) -> np.ndarray:
@@ -151,7 +152,7 @@ def facets_in_stage(stage: str) -> bool:
 
 
 def ligaments_in_stage(stage: str) -> tuple[str, ...]:
-    """The ligaments present at ``stage``, in table order."""
+    """The ligaments present at ``stage``, in the order the stages add them."""
     present = _present(stage)
     return tuple(name for name in LIGAMENTS if name in present)
 
