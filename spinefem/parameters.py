@@ -35,7 +35,6 @@ parameters without importing the configuration schema that collects them (:mod:`
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import numbers
 import types
@@ -113,9 +112,14 @@ def check(name: str, value: Any, tp: Any, meta: Mapping[str, Any] = _NO_META) ->
 # ------------------------------------------------------------------------------------------------
 
 
-@functools.cache
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
 def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+    """The resolved field annotations of a dataclass (computed once per class)."""
+    if cls not in _HINTS:
+        _HINTS[cls] = typing.get_type_hints(cls)
+    return _HINTS[cls]
 
 
 def _leaf_types(tp: Any) -> tuple[tuple[Any, ...], bool]:

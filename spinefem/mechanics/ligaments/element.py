@@ -103,7 +103,8 @@ class Ligament:
         ``law`` None: the default data set's law of ``name`` at ``level``.
         """
         return cls(name=name, level=level, body_a=body_a.name, body_b=body_b.name,
-                   insertion_a=insertion_a, insertion_b=insertion_b,
+                   insertion_a=np.asarray(insertion_a, dtype=float),
+                   insertion_b=np.asarray(insertion_b, dtype=float),
                    reference_a=body_a.reference_point, reference_b=body_b.reference_point,
                    law=default_law(name, level) if law is None else law)
 

@@ -233,14 +233,14 @@ class PintarLaw:
         """l0 = L (1 + reference_strain) (mm)."""
         return np.asarray(reference_length, dtype=float) * (1.0 + self.reference_strain)
 
-    def force(self, length: ArrayLike, reference_length: ArrayLike
+    def force(self, length: np.ndarray, reference_length: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
         """Force (N) and dF/dl (N/mm)."""
         d = np.asarray(length, dtype=float) - self.slack_length(reference_length)
         f, df, _ = toe_linear(d, self.stiffness, self.toe_elongation)
         return f, df
 
-    def energy(self, length: ArrayLike, reference_length: ArrayLike) -> np.ndarray:
+    def energy(self, length: np.ndarray, reference_length: np.ndarray) -> np.ndarray:
         """int_{l0}^{l} F dl (N*mm)."""
         d = np.asarray(length, dtype=float) - self.slack_length(reference_length)
         return toe_linear(d, self.stiffness, self.toe_elongation)[2]
@@ -282,7 +282,7 @@ class TabulatedLaw:
         if np.any(np.diff(f) < 0.0):
             raise InputError(f"TabulatedLaw.force_values = {self.force_values} must not decrease")
 
-    def slack_length(self, reference_length: ArrayLike) -> np.ndarray:
+    def slack_length(self, reference_length: np.ndarray) -> np.ndarray:
         """l0 = L + elongation[0] (mm)."""
         return np.asarray(reference_length, dtype=float) + self.elongation[0]
 
@@ -291,13 +291,13 @@ class TabulatedLaw:
         b, v = np.array(self.elongation), np.array(self.force_values)
         return piecewise_linear(d, b, v, (v[-1] - v[-2]) / (b[-1] - b[-2]))
 
-    def force(self, length: ArrayLike, reference_length: ArrayLike
+    def force(self, length: np.ndarray, reference_length: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
         """Force (N) and dF/dl (N/mm)."""
         f, df, _ = self._eval(length, reference_length)
         return f, df
 
-    def energy(self, length: ArrayLike, reference_length: ArrayLike) -> np.ndarray:
+    def energy(self, length: np.ndarray, reference_length: np.ndarray) -> np.ndarray:
         """int_{l0}^{l} F dl (N*mm)."""
         return self._eval(length, reference_length)[2]
 
