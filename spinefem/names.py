@@ -1,4 +1,7 @@
-"""Load directions, stages of the step-wise protocol and the points a load ramp must record.
+"""The names spinefem knows: levels, segments, load directions, stages, sectors, record points.
+
+Each is defined once, here or (levels, sectors) in :mod:`spinefem.geometry.tags`, whose tag
+numbers depend on them; outside the geometry they are imported from here.
 
 Axes (right-handed): x anterior, y left, z cranial. A direction is a rotation of the cranial
 vertebra relative to the caudal one about a primary axis, positive in the named sense:
@@ -14,7 +17,7 @@ axial_rotation_left      +z         +1
 axial_rotation_right     +z         -1
 =======================  =========  =====
 
-Stages each add one structure to the one before (design notes): ``annulus_only`` (annulus and
+Stages each add one structure to the one before: ``annulus_only`` (annulus and
 endplates, the nucleus a cavity), ``disc`` (+ nucleus), ``ALL``, ``PLL``, ``facets`` (vertebral
 arches with the facet contact springs), ``CL``, ``LF``, ``ISL``, ``SSL``, ``intact`` (+ ITL).
 """
@@ -24,12 +27,14 @@ from __future__ import annotations
 import numpy as np
 
 from spinefem.errors import InputError
-from spinefem.io.experiments import DIRECTIONS, LEVELS, STAGES
+from spinefem.geometry.tags import LEVELS, SECTOR_KEYS, SECTORS
 
 __all__ = [
     "DIRECTIONS",
     "LEVELS",
     "RECORD_MOMENTS_NM",
+    "SECTORS",
+    "SECTOR_KEYS",
     "SEGMENTS",
     "STAGES",
     "direction_axis",
@@ -43,13 +48,20 @@ __all__ = [
     "segment_levels",
 ]
 
+#: The six load directions (signs and axes in the table above).
+DIRECTIONS = ("flexion", "extension", "lateral_bending_left", "lateral_bending_right",
+              "axial_rotation_left", "axial_rotation_right")
+
+#: The stages of the step-wise protocol, in order (each adds one structure).
+STAGES = ("annulus_only", "disc", "ALL", "PLL", "facets", "CL", "LF", "ISL", "SSL", "intact")
+
 _AXES = {
     "flexion": (1, +1.0), "extension": (1, -1.0),
     "lateral_bending_right": (0, +1.0), "lateral_bending_left": (0, -1.0),
     "axial_rotation_left": (2, +1.0), "axial_rotation_right": (2, -1.0),
 }
 
-#: Moments (N*m) every pure-moment ramp records exactly (issue: 1, 2.5, 5, 7.5 and 10 N*m).
+#: Moments (N*m) every pure-moment ramp records exactly.
 RECORD_MOMENTS_NM = (1.0, 2.5, 5.0, 7.5, 10.0)
 
 #: Segments a study may load: name -> (levels, fixed body, loaded body).
@@ -63,7 +75,8 @@ SEGMENTS = {
 _ADDED = {"annulus_only": "annulus", "disc": "nucleus", "ALL": "ALL", "PLL": "PLL",
           "facets": "facets", "CL": "CL", "LF": "LF", "ISL": "ISL", "SSL": "SSL",
           "intact": "ITL"}
-LIGAMENTS = ("ALL", "PLL", "CL", "LF", "ISL", "SSL", "ITL")
+#: The ligaments, in the order the stages add them.
+LIGAMENTS = tuple(part for part in _ADDED.values() if part not in ("annulus", "nucleus", "facets"))
 
 
 def direction_axis(direction: str) -> np.ndarray:
@@ -110,11 +123,10 @@ def parse_swelling_dT(value: float | None) -> float | None:
     import dataclasses
 
     from spinefem.config import Swelling
+    from spinefem.parameters import check
 
-    lo, hi = next(f for f in dataclasses.fields(Swelling) if f.name == "dT").metadata["bounds"]
-    if not (isinstance(value, int | float) and lo <= value <= hi):
-        raise InputError(f"--swelling-dT {value!r} is out of range [{lo:g}, {hi:g}] degC")
-    return float(value)
+    dT = next(f for f in dataclasses.fields(Swelling) if f.name == "dT")
+    return float(check("--swelling-dT", value, float, dT.metadata))
 
 
 def segment_levels(segment: str) -> tuple[tuple[str, ...], str, str]:
@@ -140,7 +152,7 @@ def facets_in_stage(stage: str) -> bool:
 
 
 def ligaments_in_stage(stage: str) -> tuple[str, ...]:
-    """The ligaments present at ``stage``, in table order."""
+    """The ligaments present at ``stage``, in the order the stages add them."""
     present = _present(stage)
     return tuple(name for name in LIGAMENTS if name in present)
 
