@@ -57,12 +57,12 @@ class MeshDivisions:
     height: int = param(8, "-", "seed paper: 8 divisions along the height", _DIVISIONS,
                         doc="soft disc, height")
     circumferential: int = param(
-        48, "-", "spinefem: ~2.7 mm cells around a 130 mm outline, 7200 hexahedra per disc (the "
-        "benchmark disc of design.md has 6840)", _DIVISIONS,
+        48, "-", "spinefem: ~2.7 mm cells around a 130 mm outline, 7200 hexahedra per disc",
+        _DIVISIONS,
         doc="around the outline (a multiple of 4)")
     nucleus_ring: int = param(4, "-", "spinefem: O-grid ring of the nucleus", _DIVISIONS,
                               doc="nucleus ring layers")
-    endplate: int = param(1, "-", "issue 3: one element layer per bony endplate", _DIVISIONS,
+    endplate: int = param(1, "-", "spinefem: one element layer per bony endplate", _DIVISIONS,
                           doc="each bony endplate")
 
     def __post_init__(self) -> None:

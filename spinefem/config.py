@@ -59,12 +59,12 @@ __all__ = [
 class MeshOptions:
     """Discretisation of the discs."""
 
-    refine: int = param(1, "-", "design.md: 8 radial x 8 height annulus divisions at refine 1, "
+    refine: int = param(1, "-", "spinefem: 8 radial x 8 height annulus divisions at refine 1, "
                         "the seed paper's converged mesh", bounds=(1, 8),
                         doc="multiplies every mesh division")
-    element: str = param("Q1P0", "-", "design.md: Q1/P0 mixed hexahedra, the analogue of C3D8H",
+    element: str = param("Q1P0", "-", "spinefem: Q1/P0 mixed hexahedra, the analogue of C3D8H",
                          choices=("Q1P0", "P2P1"), doc="displacement/pressure element pair")
-    quadrature_degree: int = param(2, "-", "design.md: exact enough for Q1 hexahedra; bounded "
+    quadrature_degree: int = param(2, "-", "spinefem: exact enough for Q1 hexahedra; bounded "
                                    "because exp/conditional terms defeat UFL's estimate",
                                    bounds=(1, 8))
     divisions: MeshDivisions = field(default_factory=MeshDivisions)

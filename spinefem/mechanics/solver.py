@@ -107,7 +107,8 @@ class SolverParameters:
     predictor: str = param("secant", "-", "spinefem default", choices=_PREDICTORS,
                            doc="secant: extrapolate the last increment; tangent: start from "
                            "the last converged state (Newton's first step is the linear predictor)")
-    linear_solver: str = param("mumps", "-", "design.md: MUMPS factorised a 55k-dof disc in 2 s",
+    linear_solver: str = param("mumps", "-", "spinefem default: a direct solver; MUMPS "
+                               "factorises a 55k-dof disc in seconds",
                                choices=("mumps", "superlu_dist"))
     out_of_core: bool = param(False, "-", "spinefem default: in core is faster while the "
                               "factors fit (refine 3, about 0.8 million dofs, did not fit 24 GiB)",
@@ -125,8 +126,9 @@ class SolverParameters:
                                "iteration (preonly)")
     krylov_operator: str = param("assembled", "-", "spinefem default: the form's action costs "
                                  "an eighth of the tangent's assembly on the disc, but the "
-                                 "GMRES iterations on an old factorisation (6 per Newton "
-                                 "iteration on B1) cost as much as the assemblies saved",
+                                 "GMRES iterations on an old factorisation (about 6 per "
+                                 "Newton iteration on one disc) cost as much as the "
+                                 "assemblies saved",
                                  choices=("matrix_free", "assembled"),
                                  doc="when_slow: the operator of GMRES; matrix_free applies "
                                  "the current tangent as the action of its form (the tangent "

@@ -240,7 +240,7 @@ LIFTING_NOTE = (
     "each level; IDP and the peaks from the FE segment at the end of its ramp (a ramp "
     "stopped early says so in the last column). Limits: NIOSH 1981 action limit 3400 N "
     "and maximum permissible 6400 N; the tissue limits are screening values with "
-    "their sources in spinefem/lifting.py (TissueLimits).")
+    "their sources in spinefem/occupational/lifting.py (TissueLimits).")
 
 
 def report_markdown(content: ReportContent, figures: Path) -> str:
@@ -251,7 +251,7 @@ def report_markdown(content: ReportContent, figures: Path) -> str:
     missing = sum(r.passed is None for r in rows)
     md = ["# spinefem validation report", "",
           f"Model against experiment: **{passed} pass, {failed} fail, {missing} not run** "
-          f"({len(rows)} targets; tolerances of the calibration issue: "
+          f"({len(rows)} targets; tolerances: "
           f"{tolerance_summary()}).", ""]
     md += ["## Model against experiment", "",
            _md_table(["quantity", "case", "model", "experiment", "difference", "tolerance",
