@@ -94,18 +94,30 @@ def operating_points(directory: str | Path) -> list[dict[str, Any]]:
                          "directory of a spinefem rom or stepwise run")
     out = []
     for path in cases:
-        data = json.loads(path.read_text())
-        summary = path.parent.parent / "summary.json"
-        stage = json.loads(summary.read_text()).get("stage", "") if summary.exists() else ""
-        direction = data.get("direction", path.stem)
-        index, sign = primary_index(direction)
-        for state in data.get("states", []):
-            moment = sign * state["applied_moment_Nm"][index]
-            for key, lig in state.get("ligaments", {}).items():
-                level, name = key.split(" ", 1)
-                out.append({"level": level, "ligament": name, "stage": stage,
-                            "direction": direction, "moment_Nm": moment,
-                            "elongation_mm": lig["elongation_mm"], "force_N": lig["force_N"]})
+        try:
+            out += _case_points(path, primary_index)
+        except (InputError, KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:
+            raise InputError(f"--from-rom {directory}: {path} is not the case record of a rom or "
+                             f"stepwise run ({type(exc).__name__}: {exc}); give the --out "
+                             "directory of a spinefem rom or stepwise run") from exc
+    return out
+
+
+def _case_points(path: Path, primary_index: Any) -> list[dict[str, Any]]:
+    """The ligament operating points of one ROM case record (see :func:`operating_points`)."""
+    data = json.loads(path.read_text())
+    summary = path.parent.parent / "summary.json"
+    stage = json.loads(summary.read_text()).get("stage", "") if summary.exists() else ""
+    direction = data.get("direction", path.stem)
+    index, sign = primary_index(direction)
+    out = []
+    for state in data.get("states", []):
+        moment = sign * state["applied_moment_Nm"][index]
+        for key, lig in state.get("ligaments", {}).items():
+            level, name = key.split(" ", 1)
+            out.append({"level": level, "ligament": name, "stage": stage,
+                        "direction": direction, "moment_Nm": moment,
+                        "elongation_mm": lig["elongation_mm"], "force_N": lig["force_N"]})
     return out
 
 
