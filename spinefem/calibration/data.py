@@ -42,7 +42,7 @@ class StageData:
     @property
     def directions(self) -> list[str]:
         """The directions of the ROM points, in the order of :data:`DIRECTIONS`."""
-        from spinefem.io.experiments import DIRECTIONS
+        from spinefem.names import DIRECTIONS
 
         present = {p.direction for p in self.rom}
         return [d for d in DIRECTIONS if d in present]

@@ -36,8 +36,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from spinefem.errors import ConvergenceError
-from spinefem.io.experiments import DIRECTIONS, RomPoint
+from spinefem.io.experiments import RomPoint
 from spinefem.mechanics.symmetry import mirror_direction
+from spinefem.names import DIRECTIONS
 from spinefem.validation.acceptance import LEVEL
 
 from .data import PRESSURE_CASES, StageData

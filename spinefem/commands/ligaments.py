@@ -20,6 +20,7 @@ import argparse
 
 # the library functions of this command, importable from here as well
 from spinefem.measures.ligaments import ligament_curves, write_ligaments
+from spinefem.names import LEVELS
 
 __all__ = ["add_arguments", "ligament_curves", "run", "write_ligaments"]
 
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     levels = tuple(lv.strip() for lv in args.levels.split(",") if lv.strip())
     for lv in levels:
-        if lv not in ("L4-L5", "L5-S1"):
+        if lv not in LEVELS:
             raise InputError(f"--levels: {lv!r} is not one of L4-L5, L5-S1")
     if not levels:
         raise InputError("--levels: name at least one of L4-L5, L5-S1")

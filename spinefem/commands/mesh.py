@@ -16,7 +16,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-LEVEL_CHOICES = ("L4-L5", "L5-S1")
+from spinefem.names import LEVELS
+
+LEVEL_CHOICES = LEVELS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from spinefem.names import LEVELS
+
 __all__ = ["PINTAR_SOURCE", "ligament_curves", "operating_points", "write_ligaments"]
 
 PINTAR_SOURCE = ("Pintar et al. 1992, J Biomech 25:1351 (mean stiffness and failure strain per "
@@ -32,7 +34,7 @@ PINTAR_SOURCE = ("Pintar et al. 1992, J Biomech 25:1351 (mean stiffness and fail
                  "no CL data)")
 
 
-def ligament_curves(config: Any, levels: tuple[str, ...] = ("L4-L5", "L5-S1"),
+def ligament_curves(config: Any, levels: tuple[str, ...] = LEVELS,
                     max_elongation_mm: float = 5.0, points: int = 101) -> list[dict[str, Any]]:
     """Force-elongation curve of every ligament and level (see the module docstring).
 

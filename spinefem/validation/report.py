@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from spinefem.io.experiments import missing_rom_note, shipped_rom
+from spinefem.names import LEVELS
 from spinefem.validation.acceptance import LEVEL, AcceptanceRow, acceptance_rows, tolerance_summary
 from spinefem.validation.results import (
     Result,
@@ -85,7 +86,7 @@ def run_missing(config: Any, out: Path, results: list[Result], directions: Seque
         lig = prepare_output_dir(runs / "ligaments", force=True)
         roms = [str(r.path) for r in [*results, *new] if r.kind in ("rom", "stepwise")]
         if MPI.COMM_WORLD.rank == 0:
-            write_ligaments(config, lig, ("L4-L5", "L5-S1"), None, 101, roms)
+            write_ligaments(config, lig, LEVELS, None, 101, roms)
         MPI.COMM_WORLD.barrier()
         new.extend(find_results([lig]))
     return new
@@ -364,8 +365,8 @@ def build_report(config: Any, out: str | Path, from_dirs: Sequence[str | Path] =
     """
     from mpi4py import MPI
 
-    from spinefem.io.experiments import DIRECTIONS
     from spinefem.io.outputs import prepare_output_dir
+    from spinefem.names import DIRECTIONS
 
     comm = MPI.COMM_WORLD
     path = prepare_output_dir(out, force=force, comm=comm)

@@ -188,7 +188,8 @@ def test_rotation_interpolated_and_extrapolated():
 
 
 def test_one_side_takes_the_right_side_from_the_left():
-    from spinefem.io.experiments import DIRECTIONS, RomPoint
+    from spinefem.io.experiments import RomPoint
+    from spinefem.names import DIRECTIONS
 
     assert cal.computed_direction("lateral_bending_right", True) == "lateral_bending_left"
     assert cal.computed_direction("axial_rotation_right", True) == "axial_rotation_left"
