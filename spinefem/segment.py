@@ -304,6 +304,11 @@ class Segment:
         imap = self.formulation.W.dofmap.index_map
         return imap.size_global * self.formulation.W.dofmap.index_map_bs
 
+    @property
+    def test_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """(origin o, rotation Q) of the test frame in the segment frame: x' = Q^T (x - o)."""
+        return self._origin.copy(), self._Q.copy()
+
     def relative_rotation(self, level: str) -> np.ndarray:
         """R_caudal^T R_cranial of ``level`` at the current state (test-frame coordinates)."""
         cranial, caudal = LEVEL_BODIES[level]

@@ -138,22 +138,6 @@ class _Surface:
     regions: dict[str, np.ndarray] = field(default_factory=dict)
 
 
-def _test_frame(seg: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(origin, rotation) of the segment's test frame in the segment frame.
-
-    The rule of :class:`~spinefem.segment.Segment` (level frame of a one-level segment, L4 body
-    frame of L4-S1), checked against ``seg.level_rotation``.
-    """
-    lm = seg.mesh_data.landmarks
-    frame = lm.level_frames[seg.levels[0]] if len(seg.levels) == 1 else lm.body_frames["L4"]
-    Q = np.asarray(frame.rotation, dtype=float)
-    for lv in seg.levels:
-        if not np.allclose(Q.T @ np.asarray(lm.level_frames[lv].rotation), seg.level_rotation[lv],
-                           atol=1e-12):
-            raise RuntimeError("the segment's test frame does not follow the documented rule")
-    return np.asarray(frame.origin, dtype=float), Q
-
-
 def _outline_crossings(outline: np.ndarray) -> tuple[float, float]:
     """Smallest and largest x where the closed polygon (n, 2) crosses y = 0."""
     p, q = outline, np.roll(outline, -1, axis=0)
@@ -184,6 +168,7 @@ class DiscMeasures:
 
         from spinefem.errors import InputError
         from spinefem.geometry import Region, Surface, tag
+        from spinefem.geometry.tags import member_code
         from spinefem.segment import LEVEL_BODIES
 
         if not 3 <= int(path_points) <= 1000:
@@ -193,7 +178,7 @@ class DiscMeasures:
         self.path_points = int(path_points)
         self._bodies = LEVEL_BODIES
         mesh = seg.formulation.mesh
-        origin, Q = _test_frame(seg)
+        origin, Q = seg.test_frame
         lm = seg.mesh_data.landmarks
         facet_tags = seg.mesh_data.facet_tags
         fdim = mesh.topology.dim - 1
@@ -231,7 +216,7 @@ class DiscMeasures:
         self._surfaces: dict[str, _Surface] = {}
         for lv, geo in self.levels.items():
             facets = facet_tags.find(tag(lv, Surface.OUTER_ANNULUS))
-            region_of_facet = np.array([int(cell_value[f2c.links(f)[0]]) % 100
+            region_of_facet = np.array([member_code(int(cell_value[f2c.links(f)[0]]))
                                         for f in facets], dtype=np.int64)
             pairs = []
             for region in np.unique(region_of_facet):
@@ -391,6 +376,7 @@ class DiscMeasures:
         arr = stress.x.array.reshape(-1, 9)
         dofmap = stress.function_space.dofmap.list
         from spinefem.geometry import Region
+        from spinefem.geometry.tags import member_code
 
         out: list[StressPoint] = []
         for lv in self.levels:
@@ -406,7 +392,7 @@ class DiscMeasures:
             for i, x in enumerate(self.path_x_mm(lv)):
                 cells = self._path_cells[lv][i]
                 sig = np.mean([gathered[(i, g)][0] for g in cells], axis=0).reshape(3, 3)
-                codes = [gathered[(i, g)][1] % 100 for g in cells]
+                codes = [member_code(gathered[(i, g)][1]) for g in cells]
                 out.append(StressPoint(
                     lv, float(x), float(-e[:, 0] @ sig @ e[:, 0]),
                     float(-e[:, 2] @ sig @ e[:, 2]), self._region_names[codes[0]],
