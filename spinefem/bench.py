@@ -1,4 +1,4 @@
-"""Benchmarks with a phase breakdown (issue 10): B1 one disc, B2 the ROM sweep, B3 refinement.
+"""Benchmarks with a phase breakdown: B1 one disc, B2 the ROM sweep, B3 refinement.
 
 - **B1**: the L4-L5 disc alone (stage ``disc``), swollen, then flexed to 7.5 N*m twice from the
   same swollen state: ``Segment.moment("flexion", 7.5)`` (variant ``moment``), and
@@ -51,7 +51,7 @@ __all__ = ["CASES", "TARGETS", "bench_b1", "bench_b2", "bench_b3", "bench_point"
 
 CASES = ("B1", "B2", "B3")
 
-#: Speed targets (issue 10; default mesh, 2 ranks of the 2-core machine).
+#: Speed targets (default mesh, 2 ranks of the 2-core machine).
 TARGETS = {
     "b1_wall_s": 33.0,               # a third of FEBio 4's 100 s on the same disc
     "b2_wall_s": 180.0,
@@ -265,7 +265,7 @@ def bench_b2(config: Any, comm: MPI.Comm = MPI.COMM_WORLD, refine: int | None = 
     """
     from spinefem.study.rom import RomStudy
 
-    kw = {} if directions is None else {"directions": list(directions)}
+    kw: dict[str, Any] = {} if directions is None else {"directions": list(directions)}
     study = RomStudy(config, segment="L4-S1", stage="intact", moment_Nm=moment_Nm,
                      refine=refine, mirror=mirror, **kw)
     if out is not None and comm.rank == 0:
@@ -282,8 +282,8 @@ def bench_b2(config: Any, comm: MPI.Comm = MPI.COMM_WORLD, refine: int | None = 
     # every converged solver increment (swelling, ramps, regula-falsi landings, releases) and
     # every Newton iteration, as in B1, summed over the groups (counted on each group's root)
     root = seg is not None and seg.comm.rank == 0
-    increments = comm.allreduce(len(seg.solver.records) if root else 0)
-    iterations = comm.allreduce(seg.solver.total_iterations if root else 0)
+    increments = comm.allreduce(len(seg.solver.records) if seg is not None and root else 0)
+    iterations = comm.allreduce(seg.solver.total_iterations if seg is not None and root else 0)
     from dolfinx.common import timing
 
     solves = comm.allreduce(timing(_NEWTON)[0] - solves0 if root else 0)

@@ -55,6 +55,16 @@ def test_b2_reflects_one_side_of_a_pair():
     assert rom["lateral_bending_right"] == pytest.approx(rom["lateral_bending_left"], rel=1e-12)
 
 
+NEWTON_CALLS = "spinefem: Newton solve (calls)"
+
+
+def _check_no_failed_increment(rec: dict) -> None:
+    """Every Newton solve of the record is a converged increment or a failed one (a cut-back);
+    on the coarse mesh none fails."""
+    assert rec["failed_increments"] + rec["increments"] == round(rec["timers_s"][NEWTON_CALLS])
+    assert rec["failed_increments"] == 0
+
+
 def _check_case(rec: dict) -> None:
     missing = [k for k in CASE_KEYS if k not in rec]
     assert not missing, f"{rec.get('case')}: missing keys {missing}"
@@ -84,7 +94,7 @@ def test_b1_records(results, comm):
     for rec in results["B1"]:
         _check_case(rec)
         assert rec["ranks"] == comm.size
-        assert rec["failed_increments"] >= 0
+        _check_no_failed_increment(rec)
     rot, mom = results["B1"]
     # the rotation variant lands on the moment the moment variant reached
     assert mom["final_moment_Nm"]["moment"] == pytest.approx(7.5, rel=1e-3)
@@ -108,8 +118,11 @@ def test_b3_point_and_targets(results):
         assert point[key] >= 0.0
     assert point["lu_numeric_per_factorisation_s"] < point["time_per_iteration_s"]
     assert math.isnan(b3["exponent_by_ranks"]["1"])  # one point: no fit
-    figures = {t["figure"] for t in results["targets"]}
-    assert "B1 rotation wall (s)" in figures
+    targets = {t["figure"]: t["target"] for t in results["targets"]}
+    assert targets["B1 rotation wall (s)"] == TARGETS["b1_wall_s"]
+    assert targets["B1 moment wall (s)"] == TARGETS["b1_wall_s"]
+    assert targets[f"{point['case']} (1 rk) peak memory (MiB)"] == \
+        TARGETS["peak_memory_refine1_MiB"]
     for t in results["targets"]:
         assert t["met"] == (t["value"] <= t["target"])
     text = format_report(results)
@@ -144,14 +157,17 @@ def test_b2_record(b2, comm):
     assert b2["rom_deg"]["L4-L5"]["flexion"] > 0
     # every solver increment counts (swelling, ramp, landings), not only the recorded states
     assert b2["increments"] > b2["recorded_states"] >= b2["directions"]["flexion"]["increments"]
-    assert b2["failed_increments"] >= 0
+    _check_no_failed_increment(b2)  # one direction: one group of ranks, its solves on each
 
 
 def test_fit_exponent():
     dofs = [1e3, 8e3, 27e3]
     assert fit_exponent(dofs, [2e-6 * n ** 1.5 for n in dofs]) == pytest.approx(1.5)
     assert math.isnan(fit_exponent([1e3], [1.0]))
-    assert TARGETS["b1_wall_s"] == pytest.approx(100.0 / 3, rel=0.02)
+    # two points: the slope on log-log axes, log(4) / log(8)
+    assert fit_exponent([1e3, 8e3], [1.0, 4.0]) == pytest.approx(2.0 / 3.0)
+    # off the power law, the least-squares slope of (0, 0), (1, 1), (2, 3) on log10 axes: 1.5
+    assert fit_exponent([1.0, 10.0, 100.0], [1.0, 10.0, 1000.0]) == pytest.approx(1.5)
 
 
 def test_case_option():
