@@ -82,23 +82,34 @@ def kernel_compile_args() -> list[str]:
     return args
 
 
-def _default_jit_options(jit_options: dict | None) -> dict:
-    """Return the dolfinx JIT options: ``jit_options`` over the timeout and kernel flags.
+def jit_options(overrides: dict | None = None, *, kernel_flags: bool = True) -> dict:
+    """The dolfinx JIT options of every form and expression spinefem compiles.
 
-    The kernel flags only where neither ``jit_options`` nor dolfinx's options files (its
-    ``dolfinx_jit_options.json``) choose compiler flags.
+    ``timeout`` is :data:`JIT_TIMEOUT_S`: a process that finds another one compiling the same
+    kernel into the shared cache waits that long for it (dolfinx's 10 s made a process under
+    load fail with "JIT compilation timed out"). With ``kernel_flags``, the C flags are
+    :func:`kernel_compile_args` unless dolfinx's options files (its
+    ``dolfinx_jit_options.json``) choose compiler flags; without, dolfinx's own flags (for
+    kernels whose values stay those of dolfinx's default build). ``overrides`` (e.g.
+    ``{"cache_dir": ...}``) take priority over both.
     """
-    opts = {"timeout": JIT_TIMEOUT_S}
-    try:
-        from dolfinx.jit import DOLFINX_DEFAULT_JIT_OPTIONS, get_options
+    opts: dict = {"timeout": JIT_TIMEOUT_S}
+    if kernel_flags:
+        try:
+            from dolfinx.jit import DOLFINX_DEFAULT_JIT_OPTIONS, get_options
 
-        chosen = get_options()["cffi_extra_compile_args"] != \
-            DOLFINX_DEFAULT_JIT_OPTIONS["cffi_extra_compile_args"][0]
-    except (ImportError, KeyError):  # another dolfinx: its own flags
-        chosen = True
-    if not chosen:
-        opts["cffi_extra_compile_args"] = kernel_compile_args()
-    return {**opts, **(jit_options or {})}
+            chosen = get_options()["cffi_extra_compile_args"] != \
+                DOLFINX_DEFAULT_JIT_OPTIONS["cffi_extra_compile_args"][0]
+        except (ImportError, KeyError):  # another dolfinx: its own flags
+            chosen = True
+        if not chosen:
+            opts["cffi_extra_compile_args"] = kernel_compile_args()
+    return {**opts, **(overrides or {})}
+
+
+def _default_jit_options(overrides: dict | None) -> dict:
+    """:func:`jit_options` with the kernel flags under ``overrides`` (the formulation's)."""
+    return jit_options(overrides)
 
 
 class CompiledForms(NamedTuple):
