@@ -143,5 +143,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     return int(code or 0)
 
 
+def script_main(fixed: Sequence[str], argv: Sequence[str] | None = None,
+                defaults: Sequence[str] = ()) -> int:
+    """Entry of a ``studies/`` script: the command ``fixed`` with the user's options.
+
+    ``fixed`` is the command and the options that make the figure (e.g. ``["rom", "--segment",
+    "L4-L5", "--stage", "intact"]``); ``argv`` (default ``sys.argv[1:]``) the user's options,
+    passed through (``--out DIR``, ``--config FILE``, ``--force``, ``--refine K``, ... as the
+    command takes them: its defaults and its validation). ``defaults`` come before ``argv``, so
+    the user's own value of the same option replaces them. An option of ``fixed`` given again
+    is bad input (exit 2): the script is that figure.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    taken = {a.split("=", 1)[0] for a in fixed[1:] if a.startswith("--")}
+    clash = sorted({a.split("=", 1)[0] for a in args} & taken)
+    if clash:
+        from spinefem.errors import EXIT_INPUT
+
+        _agree_and_exit(EXIT_INPUT, f"{', '.join(clash)}: set by this script "
+                                    f"(spinefem {' '.join(fixed)})")
+    return main([fixed[0], *defaults, *args, *fixed[1:]])
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

@@ -46,3 +46,37 @@ def test_bad_config_is_one_line_exit_2(tmp_path, toml, fragment, ranks):
     assert len(lines) == 1, result.stderr
     assert fragment in lines[0]
     assert "Traceback" not in result.stderr
+
+
+def test_script_passes_the_users_options_through(capsys):
+    """A studies/ script is the command with its fixed options and the user's (in-process)."""
+    import json
+
+    from spinefem.cli import script_main
+
+    assert script_main(["config", "show"], ["--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["mesh"]["refine"]
+
+
+def test_script_defaults_give_way_to_the_users(monkeypatch):
+    from spinefem import cli
+
+    seen = []
+    monkeypatch.setattr(cli, "main", lambda argv: seen.append(argv) or 0)
+    fixed = ["lifting", "--canonical", "stoop_50kg"]
+    cli.script_main(fixed, ["--out", "mine"], defaults=["--out", "default"])
+    cli.script_main(fixed, [], defaults=["--out", "default"])
+    outs = [cli.build_parser().parse_args(argv).out for argv in seen]
+    assert outs == ["mine", "default"]
+    assert all(cli.build_parser().parse_args(argv).canonical == "stoop_50kg" for argv in seen)
+
+
+@pytest.mark.parametrize("given", [["--segment", "L5-S1"], ["--segment=L5-S1"]])
+def test_script_fixed_option_given_again_is_exit_2(capsys, given):
+    from spinefem.cli import script_main
+
+    with pytest.raises(SystemExit) as exc:
+        script_main(["rom", "--segment", "L4-L5", "--stage", "intact"], [*given, "--out", "x"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--segment" in err
