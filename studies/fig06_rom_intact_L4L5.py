@@ -1,21 +1,23 @@
 """Seed paper Fig. 6: ROM of the intact L4-L5 segment beside Yamamoto et al. 1989.
 
-    mpirun -n 2 .venv/bin/python studies/fig06_rom_intact_L4L5.py --out DIR [--config FILE]
+    mpirun -n 2 .venv/bin/python studies/fig06_rom_intact_L4L5.py --out DIR [OPTIONS]
 
+``spinefem rom --segment L4-L5 --stage intact`` with the options given (``--config FILE``,
+``--force``, ``--resume``, ``--refine K``, ``--moment-Nm M``, ``--directions ...``,
+``--experiments CSV``, ...: its defaults and checks, see ``spinefem rom --help``).
 Pure moments to 10 N*m in the six directions, L5 fixed, L4 loaded, after the swelling pre-step.
 The shipped intact data (Yamamoto et al. 1989, Spine 14:1256, at 10 N*m) are plotted and
 tabulated; more with --experiments CSV (format of spinefem/data/rom_*.csv).
-Writes DIR/rom.csv, DIR/summary.json and DIR/rom.png (see ``spinefem rom --help``).
+Writes DIR/rom.csv, DIR/summary.json and DIR/rom.png.
 """
 
 from __future__ import annotations
 
 import sys
 
-import spinefem  # noqa: F401  (orders the FEniCSx stack)
-from spinefem.study.rom import study_main
+from spinefem.cli import script_main
 
-SEGMENT, STAGE = "L4-L5", "intact"
+COMMAND = ["rom", "--segment", "L4-L5", "--stage", "intact"]
 
 if __name__ == "__main__":
-    sys.exit(study_main(SEGMENT, STAGE, __doc__.splitlines()[0]))
+    sys.exit(script_main(COMMAND))

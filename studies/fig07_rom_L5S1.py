@@ -1,22 +1,24 @@
 """Seed paper Fig. 7: ROM of the intact L5-S1 segment (S1 fixed, L5 loaded).
 
-    mpirun -n 2 .venv/bin/python studies/fig07_rom_L5S1.py --out DIR [--config FILE]
+    mpirun -n 2 .venv/bin/python studies/fig07_rom_L5S1.py --out DIR [OPTIONS]
 
+``spinefem rom --segment L5-S1 --stage intact`` with the options given (``--config FILE``,
+``--force``, ``--resume``, ``--refine K``, ``--moment-Nm M``, ``--directions ...``,
+``--experiments CSV``, ...: its defaults and checks, see ``spinefem rom --help``).
 Pure moments to 10 N*m in the six directions, after the swelling pre-step. L5-S1 takes the
 L4-L5 disc and ligament parameters with its own geometry, as in the paper.
 L5-S1 experimental data (Guan et al. 2007, Panjabi et al. 1994) are kept apart for validation
 and do not ship; pass them with --experiments CSV (format of spinefem/data/rom_*.csv).
-Writes DIR/rom.csv, DIR/summary.json and DIR/rom.png (see ``spinefem rom --help``).
+Writes DIR/rom.csv, DIR/summary.json and DIR/rom.png.
 """
 
 from __future__ import annotations
 
 import sys
 
-import spinefem  # noqa: F401  (orders the FEniCSx stack)
-from spinefem.study.rom import study_main
+from spinefem.cli import script_main
 
-SEGMENT, STAGE = "L5-S1", "intact"
+COMMAND = ["rom", "--segment", "L5-S1", "--stage", "intact"]
 
 if __name__ == "__main__":
-    sys.exit(study_main(SEGMENT, STAGE, __doc__.splitlines()[0]))
+    sys.exit(script_main(COMMAND))

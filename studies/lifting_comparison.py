@@ -1,11 +1,11 @@
-"""Side-by-side comparison of the four canonical 50 kg tasks (issue 8): figure, table, report.
+"""Side-by-side comparison of the four canonical 50 kg tasks: figure, table, report.
 
 Reads results/lifting/<task>/summary.json written by the four study scripts
 (lifting_stoop_50kg.py, lifting_squat_50kg.py, carry_back_50kg.py, carry_shoulder_50kg.py) and
 writes to --out (default results/lifting/comparison): lifting_comparison.png, lifting.csv and
 lifting.md (a markdown section for the report). A task whose summary is missing is run with the
-load model only (--no-fe) so the table is never silently short; an FE ramp that stopped early is
-shown with its load fraction.
+load model only (``spinefem lifting --canonical TASK --no-fe``) so the table is never silently
+short; an FE ramp that stopped early is shown with its load fraction.
 
 Run: .venv/bin/python studies/lifting_comparison.py [--results results/lifting] [--out DIR]
 """
@@ -19,10 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from spinefem.cli import main as cli
 from spinefem.io.outputs import atomic_write_csv, atomic_write_text
 from spinefem.occupational.lifting import LEVELS, TissueLimits
-from spinefem.occupational.task import Task
-from spinefem.study.lifting import run_task
 
 log = logging.getLogger("lifting_comparison")
 
@@ -37,9 +36,11 @@ def load_summaries(results: Path) -> dict[str, dict]:
         path = results / name / "summary.json"
         if not path.is_file():
             log.warning("%s missing: running the load model only", path)
-            run_task(Task.canonical(name), results / f"{name}_load_model_only", fe=False,
-                     force=True)
-            path = results / f"{name}_load_model_only" / "summary.json"
+            out = results / f"{name}_load_model_only"
+            code = cli(["lifting", "--canonical", name, "--no-fe", "--force", "--out", str(out)])
+            if code:
+                raise SystemExit(code)
+            path = out / "summary.json"
         out[name] = json.loads(path.read_text())
     return out
 
@@ -142,10 +143,10 @@ def markdown(summaries: dict[str, dict], rows: list[list], limits: TissueLimits)
     """The report section."""
     lines = ["## Workers lifting and carrying a 50 kg bag", "",
              "Four canonical tasks (spinefem/data/task_*.toml) through the link-segment load "
-             "model (spinefem/loadmodel.py) and the intact L4-S1 FE model after swelling "
-             "(spinefem/lifting.py: muscle compression as follower forces, weights as dead "
-             "loads on L4 and L5, moments that leave only the residual axial moment about "
-             "each disc, capped at "
+             "model (spinefem/occupational/loadmodel.py) and the intact L4-S1 FE model after "
+             "swelling (spinefem/occupational/lifting.py: muscle compression as follower "
+             "forces, weights as dead loads on L4 and L5, moments that leave only the residual "
+             "axial moment about each disc, capped at "
              f"{next(iter(summaries.values()))['options']['axial_moment_cap_Nm']:g} N*m).", "",
              "![comparison](lifting_comparison.png)", "",
              "| task | level | C (N) | S (N) | M (N*m) | NIOSH | IDP (MPa) | peak fibre strain "
@@ -159,7 +160,8 @@ def markdown(summaries: dict[str, dict], rows: list[list], limits: TissueLimits)
         ss = "" if r[8] == "" else f"{r[11]:.2f} ({r[12]})"
         lines.append(f"| {TASKS[r[0]]} | {r[1]} | {r[2]:.0f} | {r[3]:.0f} | {r[5]:.1f} | "
                      f"{r[7].replace('_', ' ')} | {idp} | {fs} | {ss} | {fe} |")
-    lines += ["", "Limits used (screening values, see spinefem/lifting.py TissueLimits): "
+    lines += ["", "Limits used (screening values, see spinefem/occupational/lifting.py "
+              "TissueLimits): "
               f"fibre failure strain {limits.fibre_failure_stretch - 1:.0%}; weakest lamella "
               f"strength {limits.lamella_strength_MPa:g} MPa; in vivo IDP lifting 20 kg "
               f"{limits.idp_lifting_round_back_MPa:g} MPa (round back) and "
@@ -180,14 +182,14 @@ def markdown(summaries: dict[str, dict], rows: list[list], limits: TissueLimits)
     return "\n".join(lines) + "\n"
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     """Read, tabulate, plot, write."""
     from spinefem.logs import setup_logging
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", default="results/lifting")
     parser.add_argument("--out", default=None)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     setup_logging()
     results = Path(args.results)
     out = Path(args.out) if args.out else results / "comparison"

@@ -1,12 +1,22 @@
-"""Canonical task of issue 8: 50 kg bag, squat lift, load close.
+"""Canonical lifting task squat_50kg: 50 kg bag, squat lift, load close.
 
-Load model and FE segment (spinefem.study.lifting): writes results/lifting/squat_50kg/
-(summary.json,
-CSVs, posture.png, sectors.png). Run: mpirun -n 2 .venv/bin/python studies/lifting_squat_50kg.py
-[--config FILE] [--out DIR] [--no-fe] [--force].
+    mpirun -n 2 .venv/bin/python studies/lifting_squat_50kg.py [--out DIR] [OPTIONS]
+
+``spinefem lifting --canonical squat_50kg`` with the options given (``--config FILE``,
+``--no-fe``, ``--force``, ``--resume``, ``--max-minutes M``, ``--axial-moment-cap-Nm M``, ...;
+see ``spinefem lifting --help``): the load model, then the FE segment. Writes summary.json,
+the CSVs, posture.png and sectors.png to DIR (default results/lifting/squat_50kg, where
+studies/lifting_comparison.py reads it).
 """
 
-from spinefem.study.lifting import study_main
+from __future__ import annotations
+
+import sys
+
+from spinefem.cli import script_main
+
+NAME = "squat_50kg"
 
 if __name__ == "__main__":
-    study_main("squat_50kg")
+    sys.exit(script_main(["lifting", "--canonical", NAME],
+                         defaults=["--out", f"results/lifting/{NAME}"]))

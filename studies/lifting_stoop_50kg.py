@@ -1,12 +1,22 @@
-"""Canonical task of issue 8: 50 kg bag, stoop lift from the floor.
+"""Canonical lifting task stoop_50kg: 50 kg bag, stoop lift from the floor.
 
-Load model and FE segment (spinefem.study.lifting): writes results/lifting/stoop_50kg/
-(summary.json,
-CSVs, posture.png, sectors.png). Run: mpirun -n 2 .venv/bin/python studies/lifting_stoop_50kg.py
-[--config FILE] [--out DIR] [--no-fe] [--force].
+    mpirun -n 2 .venv/bin/python studies/lifting_stoop_50kg.py [--out DIR] [OPTIONS]
+
+``spinefem lifting --canonical stoop_50kg`` with the options given (``--config FILE``,
+``--no-fe``, ``--force``, ``--resume``, ``--max-minutes M``, ``--axial-moment-cap-Nm M``, ...;
+see ``spinefem lifting --help``): the load model, then the FE segment. Writes summary.json,
+the CSVs, posture.png and sectors.png to DIR (default results/lifting/stoop_50kg, where
+studies/lifting_comparison.py reads it).
 """
 
-from spinefem.study.lifting import study_main
+from __future__ import annotations
+
+import sys
+
+from spinefem.cli import script_main
+
+NAME = "stoop_50kg"
 
 if __name__ == "__main__":
-    study_main("stoop_50kg")
+    sys.exit(script_main(["lifting", "--canonical", NAME],
+                         defaults=["--out", f"results/lifting/{NAME}"]))
