@@ -47,7 +47,7 @@ ruff: $(STAMP)
 
 # mypy on the installed layout (spinefem.geometry, spinefem.forms): see .ci/typecheck
 typecheck: $(STAMP)
-	MYPY=$(VENV)/bin/mypy .ci/typecheck
+	MYPY=$(abspath $(VENV)/bin/mypy) .ci/typecheck
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
