@@ -58,10 +58,10 @@ def test_b2_reflects_one_side_of_a_pair():
 NEWTON_CALLS = "spinefem: Newton solve (calls)"
 
 
-def _check_no_failed_increment(rec: dict) -> None:
+def _check_no_failed_increment(rec: dict, solves: float) -> None:
     """Every Newton solve of the record is a converged increment or a failed one (a cut-back);
     on the coarse mesh none fails."""
-    assert rec["failed_increments"] + rec["increments"] == round(rec["timers_s"][NEWTON_CALLS])
+    assert rec["failed_increments"] + rec["increments"] == round(solves)
     assert rec["failed_increments"] == 0
 
 
@@ -94,7 +94,7 @@ def test_b1_records(results, comm):
     for rec in results["B1"]:
         _check_case(rec)
         assert rec["ranks"] == comm.size
-        _check_no_failed_increment(rec)
+        _check_no_failed_increment(rec, rec["timers_s"][NEWTON_CALLS])  # one model, all ranks
     rot, mom = results["B1"]
     # the rotation variant lands on the moment the moment variant reached
     assert mom["final_moment_Nm"]["moment"] == pytest.approx(7.5, rel=1e-3)
@@ -157,7 +157,9 @@ def test_b2_record(b2, comm):
     assert b2["rom_deg"]["L4-L5"]["flexion"] > 0
     # every solver increment counts (swelling, ramp, landings), not only the recorded states
     assert b2["increments"] > b2["recorded_states"] >= b2["directions"]["flexion"]["increments"]
-    _check_no_failed_increment(b2)  # one direction: one group of ranks, its solves on each
+    # the one direction is solved by one rank (the others idle): the mean over ranks of the
+    # Newton solves times the ranks is that rank's count
+    _check_no_failed_increment(b2, b2["timers_s"][NEWTON_CALLS] * b2["ranks"])
 
 
 def test_fit_exponent():
