@@ -28,7 +28,7 @@ def test_config_show_prints_units_and_sources():
     result = _spinefem("config", "show")
     assert result.returncode == 0, result.stderr
     assert "[mesh]" in result.stdout and "refine = 1" in result.stdout
-    assert "design.md" in result.stdout
+    assert "refine = 1  # [-] spinefem: 8 radial x 8 height" in result.stdout  # unit and source
 
 
 @pytest.mark.parametrize(
