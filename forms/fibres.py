@@ -31,6 +31,7 @@ import numpy as np
 import ufl
 
 from spinefem.errors import InputError
+from spinefem.forms.mixed import jit_options
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +58,8 @@ def _facets(facet_tags: dolfinx.mesh.MeshTags, tags: Sequence[int]) -> np.ndarra
 def _nodal(V3: dolfinx.fem.FunctionSpace, expr: ufl.core.expr.Expr) -> np.ndarray:
     """Return the values of a UFL vector expression at the nodes of V3, shape (n, 3)."""
     f = dolfinx.fem.Function(V3)
-    f.interpolate(dolfinx.fem.Expression(expr, V3.element.interpolation_points))
+    f.interpolate(dolfinx.fem.Expression(expr, V3.element.interpolation_points,
+                                         jit_options=jit_options(kernel_flags=False)))
     return f.x.array.reshape(-1, 3).copy()
 
 
@@ -140,7 +142,8 @@ def compute_fibres(
                                 "pc_factor_mat_solver_type": "mumps"}
     problem = dolfinx.fem.petsc.LinearProblem(
         a, zero * t_ * dx, bcs=bcs,
-        petsc_options_prefix="spinefem_fibres_", petsc_options=options)
+        petsc_options_prefix="spinefem_fibres_", petsc_options=options,
+        jit_options=jit_options(kernel_flags=False))
     s = problem.solve()
     if problem.solver.getConvergedReason() <= 0:
         raise RuntimeError(f"fibre Laplace solve failed: {problem.solver.getConvergedReason()}")
@@ -151,7 +154,8 @@ def compute_fibres(
     # there the cell gradient at a vertex is exactly normal to the surface (a volume average
     # would mix in the tangential gradient of the next layer).
     owned = cells[cells < mesh.topology.index_map(tdim).size_local]
-    vertex_grad = dolfinx.fem.Expression(ufl.grad(s), V.element.interpolation_points)
+    vertex_grad = dolfinx.fem.Expression(ufl.grad(s), V.element.interpolation_points,
+                                         jit_options=jit_options(kernel_flags=False))
     values = vertex_grad.eval(mesh, owned).reshape(len(owned), -1, 3)
     nodes = V.dofmap.list[owned]
     total = dolfinx.fem.Function(V3)
@@ -200,7 +204,8 @@ def compute_fibres(
     alpha = dolfinx.fem.Function(V, name="alpha_deg")
     alpha.interpolate(dolfinx.fem.Expression(
         alpha_outer_deg + (alpha_inner_deg - alpha_outer_deg)
-        * ufl.max_value(ufl.min_value(s, 1.0), 0.0), V.element.interpolation_points))
+        * ufl.max_value(ufl.min_value(s, 1.0), 0.0), V.element.interpolation_points,
+        jit_options=jit_options(kernel_flags=False)))
     alpha.x.array[outside_dofs] = 0.0
     alpha.x.scatter_forward()
     return FibreField(s=s, alpha=alpha, circumferential=vector("circumferential", c),

@@ -384,6 +384,9 @@ class Segment:
         import dolfinx
         import ufl
 
+        from spinefem.forms.mixed import jit_options
+
+        jit = jit_options(kernel_flags=False)
         mesh = self.formulation.mesh
         V0 = dolfinx.fem.functionspace(mesh, ("DG", 0))
         T0 = dolfinx.fem.functionspace(mesh, ("DG", 0, (3, 3)))
@@ -402,13 +405,14 @@ class Segment:
         for k, fib in (("fibre_stretch_1", self.fibres.fibre_1),
                        ("fibre_stretch_2", self.fibres.fibre_2)):
             N = fib / ufl.sqrt(ufl.dot(fib, fib) + 1e-30)
-            exprs.append((k, dolfinx.fem.Expression(ufl.sqrt(ufl.dot(N, C * N)), midpoint),
+            exprs.append((k, dolfinx.fem.Expression(ufl.sqrt(ufl.dot(N, C * N)), midpoint,
+                                                    jit_options=jit),
                           annulus))
         for tags in self.formulation.groups.values():
             cells = np.unique(np.concatenate(
                 [self.mesh_data.cell_tags.find(t) for t in tags])).astype(np.int32)
             exprs.append(("stress", dolfinx.fem.Expression(
-                self.formulation.cauchy_stress(tags[0]), midpoint), cells))
+                self.formulation.cauchy_stress(tags[0]), midpoint, jit_options=jit), cells))
         self._fields = fields
         self._field_exprs = exprs
         return fields

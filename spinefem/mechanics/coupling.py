@@ -628,7 +628,9 @@ class RigidCoupling:
     def energy(self, form: ufl.Form | fem.Form) -> float:
         """Assemble a scalar form on the current w and sum it over ranks."""
         if isinstance(form, ufl.Form):
-            form = fem.form(form)
+            from spinefem.forms.mixed import jit_options
+
+            form = fem.form(form, jit_options=jit_options(kernel_flags=False))
         return self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
 
 

@@ -304,6 +304,7 @@ class _Probe:
         import dolfinx
         import ufl
 
+        from spinefem.forms.mixed import jit_options
         from spinefem.geometry import SECTORS, tag
 
         self.seg = seg
@@ -329,7 +330,8 @@ class _Probe:
                     a = F * fib
                     a = a / ufl.sqrt(ufl.dot(a, a) + 1e-30)
                     comps.append(ufl.dot(a, sigma * a))
-                expr = dolfinx.fem.Expression(ufl.as_vector(comps), midpoint)
+                expr = dolfinx.fem.Expression(ufl.as_vector(comps), midpoint,
+                                              jit_options=jit_options(kernel_flags=False))
                 self._exprs.append((expr, ct.find(t).astype(np.int32)))
 
     def measure(self) -> dict[str, dict[str, dict[str, float]]]:

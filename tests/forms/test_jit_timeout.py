@@ -25,11 +25,7 @@ COARSE = str(ROOT / "tests" / "data" / "coarse.toml")
 #: Call sites (file: function) that still compile with dolfinx's default timeout; each must
 #: pass ``jit_options=jit_options(kernel_flags=False)`` (or the formulation's options). The test
 #: fails when this list is not exactly the call sites found, so it is kept current.
-PENDING = {
-    "forms/fibres.py: _nodal",
-    "forms/fibres.py: compute_fibres",
-    "spinefem/segment.py: _cell_fields",
-}
+PENDING: set[str] = set()
 
 
 def _call_site() -> str:
