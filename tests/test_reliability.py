@@ -151,33 +151,33 @@ def test_failure_on_one_rank_stops_both_quickly(tmp_path):
     assert elapsed < 30, elapsed
 
 
+KILLER = ROOT / "tests" / "resume" / "kill_at_mark.py"
+
+
 def _rom_args(out):
-    return [sys.executable, "-m", "spinefem", "-q", "rom", "--config", str(COARSE), "--segment",
-            "L4-L5", "--stage", "disc", "--directions",
-            "flexion,extension,axial_rotation_left", "--moment-Nm", "5", "--out", str(out)]
+    return ["rom", "--config", str(COARSE), "--segment", "L4-L5", "--stage", "disc",
+            "--directions", "flexion,extension,axial_rotation_left", "--moment-Nm", "5",
+            "--out", str(out)]
 
 
 def test_killed_study_resumes_to_the_same_numbers(tmp_path):
+    """rom on 2 ranks (a direction per rank), SIGKILLed once extension saved its second mark,
+    then --resume: the same rom.csv as an uninterrupted serial run, no temporaries left."""
     reference = tmp_path / "reference"
-    subprocess.run(_rom_args(reference), check=True, capture_output=True, timeout=600)
+    subprocess.run([sys.executable, "-m", "spinefem", "-q", *_rom_args(reference)], check=True,
+                   capture_output=True, timeout=600)
 
     out = tmp_path / "killed"
-    proc = subprocess.Popen([MPIRUN, "-n", "2", *_rom_args(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and proc.poll() is None:
-        if list((out / "cases").glob("*.json")) if (out / "cases").is_dir() else []:
-            break
-        time.sleep(0.05)
-    proc.terminate()
-    try:
-        proc.wait(timeout=3)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-    assert not (out / "rom.csv").exists() or proc.returncode == 0
+    killed = subprocess.run([MPIRUN, "-n", "2", sys.executable, str(KILLER), "extension:1", "--",
+                             "-q", *_rom_args(out)], capture_output=True, text=True, timeout=600)
+    assert killed.returncode == 9, (killed.returncode, killed.stderr[-2000:])  # SIGKILL
+    assert not (out / "rom.csv").exists()
+    case = json.loads((out / "cases" / "extension.json").read_text())
+    assert case["complete"] is False and case["resume"]["progress"]["mark_index"] == 1
+    assert (out / "cases" / case["resume"]["state_dir"]).is_dir()
 
-    resumed = subprocess.run([MPIRUN, "-n", "2", *_rom_args(out), "--resume"],
+    resumed = subprocess.run([MPIRUN, "-n", "2", sys.executable, "-m", "spinefem", "-q",
+                              *_rom_args(out), "--resume"],
                              capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr
     strip = [line for line in (reference / "rom.csv").read_text().splitlines()
@@ -185,5 +185,5 @@ def test_killed_study_resumes_to_the_same_numbers(tmp_path):
     again = [line for line in (out / "rom.csv").read_text().splitlines()
              if not line.startswith("#")]
     assert again == strip
-    left = [p.name for p in out.rglob("*") if ".tmp-" in p.name]
+    left = [p.name for p in out.rglob("*") if ".tmp-" in p.name or ".state" in p.name]
     assert not left, left

@@ -1,4 +1,4 @@
-"""ROM post-processing: interpolation, neutral zone, tables."""
+"""ROM curves (interpolation, neutral zone, tables) and the resume of an interrupted direction."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from spinefem.study.rom import RomCurve, neutral_zone, rom_table, rotation_at, summary_rom
+from spinefem.measures.rom import RomCurve, neutral_zone, rom_table, rotation_at, summary_rom
 
 
 def test_neutral_zone_of_a_bilinear_curve():
@@ -56,6 +56,7 @@ def test_resume_continues_an_interrupted_direction_from_its_last_mark(mpi_tmp_pa
     """A direction stopped after its second mark resumes there and ends with the same numbers."""
     from spinefem.config import load_config
     from spinefem.study.rom import RomStudy
+    from spinefem.study.store import CaseStore
 
     cfg = load_config(Path(__file__).parent / "data" / "coarse.toml")
 
@@ -66,12 +67,15 @@ def test_resume_continues_an_interrupted_direction_from_its_last_mark(mpi_tmp_pa
     reference = study()
     reference.run(mpi_tmp_path / "ref")
 
-    def stop(self, direction, mark_index):
-        if mark_index == 1:
+    save_mark = CaseStore.save_mark
+
+    def save_then_stop(self, seg, name, mark, record, extra=None):
+        save_mark(self, seg, name, mark, record, extra)
+        if mark == 1:  # the state and the record that points to it are on disk
             raise _Interrupted
 
     first = study()
-    monkeypatch.setattr(RomStudy, "_after_mark", stop)
+    monkeypatch.setattr(CaseStore, "save_mark", save_then_stop)
     with pytest.raises(_Interrupted):
         first.run(mpi_tmp_path / "cut")
     monkeypatch.undo()

@@ -26,7 +26,7 @@ from spinefem.mechanics.symmetry import (
     model_is_mirror_symmetric,
 )
 from spinefem.segment import Segment
-from spinefem.study.rom import RomStudy
+from spinefem.study.rom import RomCase, RomStudy
 
 ROOT = Path(__file__).resolve().parents[1]
 COARSE = str(ROOT / "tests" / "data" / "coarse.toml")
@@ -222,9 +222,9 @@ def test_resume_without_mirror_solves_the_derived_cases(sweeps, monkeypatch, con
     MPI.COMM_WORLD.barrier()
     calls = []
 
-    def solved(self, direction, comm, cache, path, check=False):
+    def solved(self, direction, comm, cache, store, check=False):
         calls.append(direction)
-        return _case(sweeps / "full", direction)
+        return RomCase.from_json(_case(sweeps / "full", direction))
 
     monkeypatch.setattr(RomStudy, "run_case", solved)
     summary = RomStudy(config, segment="L4-L5", stage="disc", moment_Nm=2.5,

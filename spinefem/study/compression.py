@@ -1,9 +1,19 @@
-"""The axial compression study: nucleus pressure, height loss, bulge and stress path."""
+"""The axial compression study: nucleus pressure, height loss, bulge and stress path.
+
+One case (``DIR/cases/compression.json``, :class:`CompressionCase`): the swelling pre-step, then
+a dead or follower compression ramp on a model spread over all ranks. The measurements are
+those of :class:`spinefem.measures.disc.DiscMeasures`, the figures those of
+:mod:`spinefem.plots.disc`.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from mpi4py import MPI
@@ -11,11 +21,13 @@ from mpi4py import MPI
 import numpy as np
 
 from spinefem.measures.disc import BULGE_SECTORS, DiscMeasures, Snapshot
+from spinefem.plots.disc import by_level, plot_bulge, plot_idp_force, plot_stress_path
+from spinefem.study.base import Run, Study
+from spinefem.study.store import CaseStore
 
 log = logging.getLogger(__name__)
 
-# ------------------------------------------------------------------------------------------------
-# Studies: axial compression (IDP, height loss, bulge, stress path) and disc response to moments.
+__all__ = ["ADAMS_FORCE_N", "NOT_SHIPPED", "CompressionCase", "CompressionStudy"]
 
 #: The experimental bulge and IDP-under-moments data the paper compares with, not shipped here.
 NOT_SHIPPED = {
@@ -34,37 +46,6 @@ def _adams() -> Any:
     from spinefem.io.experiments import pressure_targets
 
     return pressure_targets()["compression_2000N_nucleus_pressure"]
-
-
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _check_resume(path: Any, name: str, params: dict[str, Any]) -> dict[str, Any] | None:
-    """The case record ``path/cases/name.json`` of the same parameters, or None (rank 0 only).
-
-    None when there is no record, or it is incomplete and saved no state to continue from. A
-    complete record is kept; an incomplete one carries ``resume`` (where the state of its last
-    converged mark is). A record of other parameters (options or configuration) is an
-    InputError (:func:`spinefem.study.runner.check_resume_params`).
-    """
-    import json
-
-    from spinefem.study.runner import check_resume_params
-
-    case = path / "cases" / f"{name}.json"
-    if not case.exists():
-        return None
-    data = json.loads(case.read_text())
-    check_resume_params(case, data.get("params"), params)
-    if not data.get("complete") and not data.get("resume"):
-        return None
-    return data
 
 
 def _snapshot_arrays(snap: Snapshot) -> dict[str, np.ndarray]:
@@ -86,8 +67,159 @@ def _snapshot_from(arrays: dict[str, np.ndarray]) -> Snapshot:
                     height_mm={k: float(v) for k, v in parts["height"].items()})
 
 
+# ------------------------------------------------------------------------------------------------
+# The record of the case.
+
+
+@dataclass(frozen=True)
+class CompressionCase:
+    """The record of the compression case, as ``DIR/cases/compression.json`` holds it.
+
+    ``increments``: one row per converged increment (``force_N``, ``iterations``, ``idp_MPa``
+    and ``height_loss_mm`` by level; the first is the swollen unloaded state); ``swelling``:
+    the swollen state's measures. While the ramp runs (``complete`` false), ``resume`` says
+    where the state of the last saved mark is (``state_dir``, ``mark``, ``n_rows``,
+    ``newton_iterations``, ``progress``); once complete, the measures at the final force.
+    """
+
+    complete: bool
+    params: Mapping[str, Any]
+    increments: tuple[dict[str, Any], ...]
+    swelling: dict[str, Any]
+    seconds: float
+    resume: dict[str, Any] | None = None
+    idp_MPa: dict[str, float] = field(default_factory=dict)
+    height_loss_mm: dict[str, float] = field(default_factory=dict)
+    bulge_mm: dict[str, dict[str, float]] = field(default_factory=dict)
+    bulge_max_mm: dict[str, dict[str, float]] = field(default_factory=dict)
+    nucleus_stress: dict[str, dict[str, float]] = field(default_factory=dict)
+    stress_path: tuple[dict[str, Any], ...] = ()
+    dofs: int | None = None
+    newton_iterations: int = 0
+    converged_increments: int = 0
+    timings: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """The record as written (the keys in the order of the file)."""
+        if not self.complete:
+            return {"complete": False, "params": self.params,
+                    "increments": list(self.increments), "swelling": self.swelling,
+                    "seconds": self.seconds, "resume": self.resume}
+        return {"complete": True, "params": self.params, "increments": list(self.increments),
+                "idp_MPa": self.idp_MPa, "height_loss_mm": self.height_loss_mm,
+                "bulge_mm": self.bulge_mm, "bulge_max_mm": self.bulge_max_mm,
+                "nucleus_stress": self.nucleus_stress, "stress_path": list(self.stress_path),
+                "swelling": self.swelling, "dofs": self.dofs,
+                "newton_iterations": self.newton_iterations,
+                "converged_increments": self.converged_increments, "seconds": self.seconds,
+                "timings": self.timings}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> CompressionCase:
+        """The record read from its file."""
+        names = set(cls.__dataclass_fields__) - {"increments", "stress_path"}
+        return cls(increments=tuple(data.get("increments", ())),
+                   stress_path=tuple(data.get("stress_path", ())),
+                   **{k: v for k, v in data.items() if k in names})
+
+
+class _Ramp:
+    """The swelling and the compression ramp of the case, its record and its marks.
+
+    At each converged mark (after the swelling pre-step, then at every ramp point of the
+    study's marks but the last) the model state and the swollen reference snapshot are saved
+    (:meth:`CaseStore.save_mark`); between marks the record is rewritten after every
+    increment.
+    """
+
+    def __init__(self, study: CompressionStudy, seg: Any, meas: DiscMeasures,
+                 store: CaseStore, start: float) -> None:
+        self.study, self.seg, self.meas, self.store, self.start = study, seg, meas, store, start
+        self.params = study.params
+        self.marks = study.marks()
+        self.rows: list[dict[str, Any]] = []
+        self.swelling: dict[str, Any] = {}
+        self.ref: Snapshot | None = None
+        # where the state of the last saved mark is: {"state_dir", "mark", "n_rows", ...}
+        self.saved: dict[str, Any] = {}
+        self.its0 = 0
+
+    def swell(self) -> None:
+        """The swelling pre-step; the swollen state is the reference of every measure."""
+        seg, meas = self.seg, self.meas
+        unswollen = meas.snapshot()
+        seg.swell(self.study.swelling_dT)
+        self.ref = meas.snapshot()
+        self.swelling = {"idp_MPa": seg.nucleus_pressure(),
+                         "height_gain_mm": {k: -v for k, v in
+                                            meas.height_loss_mm(unswollen).items()},
+                         "bulge_mm": {lv: {s: v["mean"] for s, v in d.items()}
+                                      for lv, d in meas.bulge_mm(unswollen).items()},
+                         "nucleus_stress": meas.nucleus_stress()}
+        self.rows = [{"force_N": 0.0, "iterations": 0, "idp_MPa": self.swelling["idp_MPa"],
+                      "height_loss_mm": {lv: 0.0 for lv in seg.levels}}]
+
+    def continue_from(self, partial: Mapping[str, Any] | None) -> dict[str, Any] | None:
+        """Load the last saved mark of an interrupted record ``partial`` (collective).
+
+        Returns the progress for ``Segment.compression(resume=...)`` (None from the swollen
+        state, mark 0); sets :attr:`saved` when the state fits this run, else leaves it empty
+        (the case starts again).
+        """
+        info = partial["resume"] if partial is not None else None
+        arrays = None if info is None else self.store.load_mark(self.seg, info, extra=True)
+        if arrays is None:
+            if info is not None and self.seg.comm.rank == 0:
+                log.info("compression: the saved state does not fit this run (another number "
+                         "of ranks?); the study starts again")
+            return None
+        self.ref = _snapshot_from(arrays)
+        self.swelling = partial["swelling"]
+        self.rows = list(partial["increments"][: info["n_rows"]])
+        self.saved = dict(info)
+        if self.seg.comm.rank == 0:
+            log.info("compression: continuing from %s (%d increments kept)",
+                     f"mark {info['mark']}, {self.rows[-1]['force_N']:g} N" if info["mark"]
+                     else "the swollen state", len(self.rows) - 1)
+        if info["mark"] > 0:
+            return {**info["progress"], "load_factor": self.seg.solver.load_factor}
+        return None
+
+    def record(self) -> CompressionCase:
+        """The record of the ramp so far."""
+        return CompressionCase(False, self.params, tuple(self.rows), self.swelling,
+                               time.perf_counter() - self.start,
+                               resume=dict(self.saved) or None)
+
+    def save(self, mark: int) -> None:
+        """Save the state of ``mark`` (0: the swollen state) and point the record to it."""
+        if not self.store.active:
+            return
+        self.saved = {"state_dir": CaseStore.state_name("compression", mark), "mark": mark,
+                      "n_rows": len(self.rows),
+                      "newton_iterations": self.seg.solver.total_iterations - self.its0,
+                      "progress": dict(self.seg.progress)}
+        self.store.save_mark(self.seg, "compression", mark, self.record(),
+                             extra=_snapshot_arrays(self.ref))
+
+    def __call__(self, state: Any) -> None:
+        self.rows.append({"force_N": state.load, "iterations": state.iterations,
+                          "idp_MPa": state.idp_MPa,
+                          "height_loss_mm": self.meas.height_loss_mm(self.ref)})
+        lam = self.seg.solver.load_factor
+        at = [k for k, m in enumerate(self.marks, start=1) if abs(lam - m) <= 1e-12]
+        if at and at[0] < len(self.marks):  # the last mark ends the ramp: no state needed
+            self.save(at[0])
+        else:
+            self.store.write("compression", self.record())
+
+
+# ------------------------------------------------------------------------------------------------
+# The study.
+
+
 @dataclass
-class CompressionStudy:
+class CompressionStudy(Study):
     """Axial compression of a segment after the swelling pre-step (``spinefem compression``).
 
     Records every converged increment (force, IDP, height loss per level) and, at the final
@@ -104,7 +236,7 @@ class CompressionStudy:
     swelling_dT: float | None = None
     increments: int = 10
     path_points: int = 41
-    result: dict[str, Any] = field(default_factory=dict)
+    result: CompressionCase | None = None
     summary: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -124,12 +256,16 @@ class CompressionStudy:
     @property
     def params(self) -> dict[str, Any]:
         """The options and the configuration that define the run (checked on --resume)."""
-        from spinefem.study.runner import config_sha256
+        from spinefem.study.store import config_sha256
 
         return {"force_N": self.force_N, "follower": self.follower, "segment": self.segment,
                 "stage": self.stage, "refine": self.refine, "swelling_dT": self.swelling_dT,
                 "increments": self.increments, "path_points": self.path_points,
                 "config_sha256": config_sha256(self.config)}
+
+    def case_names(self) -> list[str]:
+        """The one case."""
+        return ["compression"]
 
     def marks(self) -> list[float]:
         """Ramp fractions to land on: every 1/increments, and 2000 N (the Adams load)."""
@@ -138,199 +274,96 @@ class CompressionStudy:
             marks.add(ADAMS_FORCE_N / self.force_N)
         return sorted(marks)
 
-    def _run_case(self, comm: MPI.Comm, path: Any = None,
-                  partial: dict[str, Any] | None = None) -> dict[str, Any]:
+    def _run_case(self, comm: MPI.Comm, store: CaseStore,
+                  partial: Mapping[str, Any] | None = None) -> CompressionCase:
         """Swell, compress, measure (collective on ``comm``).
 
-        With ``path``, the case record ``path/cases/compression.json`` is rewritten after every
-        increment, and at each converged mark (after the swelling pre-step, then at every ramp
-        point of :meth:`marks`) the model state and the swollen reference snapshot are saved to
-        ``path/cases/compression.state<k>`` (the record says which). ``partial``: such a record
-        of an interrupted run; the study continues from its last saved mark.
+        An active ``store`` keeps the record ``compression.json``, rewritten after every
+        increment, and the state of the last converged mark (:class:`_Ramp`). ``partial``:
+        such a record of an interrupted run; the study continues from its last saved mark.
         """
-        import time
-
-        from spinefem.io.outputs import atomic_write_json
         from spinefem.segment import Segment
-        from spinefem.study.runner import load_mark_state, remove_states, save_mark_state
 
         start = time.perf_counter()
         seg = Segment(self.config, segment=self.segment, stage=self.stage, comm=comm,
                       refine=self.refine)
         meas = DiscMeasures(seg, path_points=self.path_points)
-        cases = None if path is None else path / "cases"
-        marks = self.marks()
-        # where the state of the last saved mark is: {"state_dir", "mark", "n_rows", ...}
-        saved: dict[str, Any] = {}
-        resume = None
-        arrays = None
-        if partial is not None and cases is not None:
-            info = partial["resume"]
-            arrays = load_mark_state(seg, cases / info["state_dir"], extra=True)
-            if arrays is None and comm.rank == 0:
-                log.info("compression: the saved state does not fit this run (another number "
-                         "of ranks?); the study starts again")
-        if arrays is not None:
-            ref = _snapshot_from(arrays)
-            swelling = partial["swelling"]
-            rows = list(partial["increments"][: info["n_rows"]])
-            saved = dict(info)
-            if info["mark"] > 0:
-                resume = {**info["progress"], "load_factor": seg.solver.load_factor}
-            if comm.rank == 0:
-                log.info("compression: continuing from %s (%d increments kept)",
-                         f"mark {info['mark']}, {rows[-1]['force_N']:g} N" if info["mark"]
-                         else "the swollen state", len(rows) - 1)
-        else:
-            unswollen = meas.snapshot()
-            seg.swell(self.swelling_dT)
-            ref = meas.snapshot()
-            swelling = {"idp_MPa": seg.nucleus_pressure(),
-                        "height_gain_mm": {k: -v for k, v in
-                                           meas.height_loss_mm(unswollen).items()},
-                        "bulge_mm": {lv: {s: v["mean"] for s, v in d.items()}
-                                     for lv, d in meas.bulge_mm(unswollen).items()},
-                        "nucleus_stress": meas.nucleus_stress()}
-            rows = [{"force_N": 0.0, "iterations": 0, "idp_MPa": swelling["idp_MPa"],
-                     "height_loss_mm": {lv: 0.0 for lv in seg.levels}}]
-        its0 = seg.solver.total_iterations - int(saved.get("newton_iterations", 0))
-
-        def write(complete: bool = False) -> None:
-            if cases is not None and comm.rank == 0:  # progress of a long run, kept on failure
-                atomic_write_json(cases / "compression.json",
-                                  {"complete": complete, "params": self.params,
-                                   "increments": rows, "swelling": swelling,
-                                   "seconds": time.perf_counter() - start,
-                                   "resume": dict(saved) or None})
-
-        def save(mark: int) -> None:
-            if cases is None:
-                return
-            name = f"compression.state{mark}"
-            save_mark_state(seg, cases / name, extra=_snapshot_arrays(ref))
-            saved.update(state_dir=name, mark=mark, n_rows=len(rows),
-                         newton_iterations=seg.solver.total_iterations - its0,
-                         progress=dict(seg.progress))
-            write()
-            if comm.rank == 0:
-                remove_states(cases, "compression", keep=name)
-            self._after_mark(mark)
-
-        def record(state: Any) -> None:
-            rows.append({"force_N": state.load, "iterations": state.iterations,
-                         "idp_MPa": state.idp_MPa, "height_loss_mm": meas.height_loss_mm(ref)})
-            lam = seg.solver.load_factor
-            at = [k for k, m in enumerate(marks, start=1) if abs(lam - m) <= 1e-12]
-            if at and at[0] < len(marks):  # the last mark ends the ramp: no state needed
-                save(at[0])
-            else:
-                write()
-
-        if not saved:
+        ramp = _Ramp(self, seg, meas, store.on(comm), start)
+        resume = ramp.continue_from(partial)
+        if not ramp.saved:
+            ramp.swell()
+        ramp.its0 = seg.solver.total_iterations - int(ramp.saved.get("newton_iterations", 0))
+        if not ramp.saved:
             seg.progress = {}
-            save(0)  # the swollen state
-        seg.compression(self.force_N, follower=self.follower, marks=marks,
-                        callback=record, resume=resume)
-        bulge = meas.bulge_mm(ref)
+            ramp.save(0)  # the swollen state
+        seg.compression(self.force_N, follower=self.follower, marks=ramp.marks,
+                        callback=ramp, resume=resume)
+        bulge = meas.bulge_mm(ramp.ref)
         stress_path = meas.stress_path()
-        return {
-            "complete": True, "params": self.params, "increments": rows,
-            "idp_MPa": seg.nucleus_pressure(), "height_loss_mm": meas.height_loss_mm(ref),
-            "bulge_mm": {lv: {s: v["mean"] for s, v in d.items()} for lv, d in bulge.items()},
-            "bulge_max_mm": {lv: {s: v["max"] for s, v in d.items()} for lv, d in bulge.items()},
-            "nucleus_stress": meas.nucleus_stress(),
-            "stress_path": [dataclasses_asdict(p) for p in stress_path],
-            "swelling": swelling, "dofs": seg.dofs,
-            "newton_iterations": seg.solver.total_iterations - its0,
-            "converged_increments": len(rows) - 1,
-            "seconds": time.perf_counter() - start, "timings": seg.solver.timings(),
-        }
+        return CompressionCase(
+            complete=True, params=self.params, increments=tuple(ramp.rows),
+            idp_MPa=seg.nucleus_pressure(), height_loss_mm=meas.height_loss_mm(ramp.ref),
+            bulge_mm={lv: {s: v["mean"] for s, v in d.items()} for lv, d in bulge.items()},
+            bulge_max_mm={lv: {s: v["max"] for s, v in d.items()} for lv, d in bulge.items()},
+            nucleus_stress=meas.nucleus_stress(),
+            stress_path=tuple(dataclasses.asdict(p) for p in stress_path),
+            swelling=ramp.swelling, dofs=seg.dofs,
+            newton_iterations=seg.solver.total_iterations - ramp.its0,
+            converged_increments=len(ramp.rows) - 1, seconds=time.perf_counter() - start,
+            timings=seg.solver.timings())
 
-    def _after_mark(self, mark: int) -> None:
-        """Called once the state of mark ``mark`` is on disk (mark 0: the swollen state).
+    def solve(self, run: Run) -> None:
+        """The case kept from an earlier run, or solved (continued) on all ranks."""
+        from spinefem.study.runner import run_cases
 
-        A hook for tests of interruption.
-        """
-
-    def run(self, out: Any = None, force: bool = False, resume: bool = False) -> dict[str, Any]:
-        """Run the study (collective on COMM_WORLD) and write the results to ``out``.
-
-        ``resume``: a completed run in ``out`` of the same options and configuration is reused;
-        an interrupted one continues from the state of its last converged mark (the same
-        numbers as an uninterrupted run). A completed run removes its saved states. Other
-        options or another configuration: an InputError, before any file changes.
-        """
-        import time
-
-        from spinefem.io.outputs import atomic_write_json, prepare_output_dir
-        from spinefem.study.runner import on_root, remove_states, remove_temporaries, run_cases
-
-        comm = MPI.COMM_WORLD
-        start = time.perf_counter()
-        path = None
-        done = None
-        if out is not None:
-            path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
-
-            def check() -> dict | None:
-                (path / "cases").mkdir(exist_ok=True)
-                if not resume:  # a fresh run (--force): no state of an earlier one may remain
-                    remove_states(path / "cases", "compression")
-                    return None
-                stored = _check_resume(path, "compression", self.params)
-                remove_temporaries(path, path / "cases")
-                return stored
-
-            done = on_root(comm, check)
-        partial = None
-        if done is not None and not done.get("complete"):
-            partial, done = done, None
-        if done is None:
-            done = run_cases(["compression"],
-                             lambda _, sub: self._run_case(sub, path, partial),
-                             ranks_per_case=comm.size)[0]
-            if path is not None and comm.rank == 0:
-                atomic_write_json(path / "cases" / "compression.json", done)
-                remove_states(path / "cases", "compression")
-        self.result = done
-        self._summarise(time.perf_counter() - start, comm.size)
-        if path is not None and comm.rank == 0:
-            self.write(path)
-        comm.barrier()
-        return self.summary
+        done = run.done.get("compression")
+        if done is not None:
+            self.result = CompressionCase.from_json(done)
+            return
+        partial = run.partial.get("compression")
+        self.result = run_cases(["compression"],
+                                lambda _, sub: self._run_case(sub, run.store, partial),
+                                ranks_per_case=run.comm.size, comm=run.comm)[0]
+        run.store.complete("compression", self.result)
 
     def idp_at(self, force_N: float) -> dict[str, float]:
         """IDP per level at ``force_N`` (MPa), interpolated in the recorded increments."""
-        rows = self.result["increments"]
+        rows = self.result.increments
         f = np.array([r["force_N"] for r in rows])
         return {lv: float(np.interp(force_N, f, [r["idp_MPa"][lv] for r in rows]))
                 if f.min() <= force_N <= f.max() + 1e-9 else float("nan")
                 for lv in rows[0]["idp_MPa"]}
 
-    def _summarise(self, wall: float, ranks: int) -> None:
+    def _nucleus(self) -> dict[str, dict[str, Any]]:
+        """The nucleus stresses of each level: on the stress path and over the volume."""
+        r = self.result
+        nucleus = {}
+        for lv, pts in by_level(r.stress_path).items():
+            inside = [p for p in pts if p["in_nucleus"]]
+            h = float(np.mean([p["s_horizontal_MPa"] for p in inside])) if inside else None
+            v = float(np.mean([p["s_vertical_MPa"] for p in inside])) if inside else None
+            nucleus[lv] = {"path_horizontal_MPa": h, "path_vertical_MPa": v,
+                           "path_points_in_nucleus": len(inside), **r.nucleus_stress[lv]}
+            vol = r.nucleus_stress[lv]
+            nucleus[lv]["horizontal_over_vertical"] = (
+                vol["horizontal_MPa"] / vol["vertical_MPa"] if vol["vertical_MPa"] else None)
+        return nucleus
+
+    def collect(self, wall: float, ranks: int) -> None:
+        """The summary of the case (every rank)."""
         from spinefem.io.outputs import provenance
 
         r = self.result
         adams = _adams()
         at = self.idp_at(ADAMS_FORCE_N)
-        nucleus = {}
-        for lv, pts in _path_by_level(r["stress_path"]).items():
-            inside = [p for p in pts if p["in_nucleus"]]
-            h = float(np.mean([p["s_horizontal_MPa"] for p in inside])) if inside else None
-            v = float(np.mean([p["s_vertical_MPa"] for p in inside])) if inside else None
-            nucleus[lv] = {"path_horizontal_MPa": h, "path_vertical_MPa": v,
-                           "path_points_in_nucleus": len(inside), **r["nucleus_stress"][lv]}
-            vol = r["nucleus_stress"][lv]
-            nucleus[lv]["horizontal_over_vertical"] = (
-                vol["horizontal_MPa"] / vol["vertical_MPa"] if vol["vertical_MPa"] else None)
         self.summary = {
             "force_N": self.force_N, "follower": self.follower, "segment": self.segment,
             "stage": self.stage,
-            "idp_MPa": r["idp_MPa"], "height_loss_mm": r["height_loss_mm"],
-            "bulge_mm": r["bulge_mm"], "bulge_max_mm": r["bulge_max_mm"],
-            "nucleus_stress_MPa": nucleus,
-            "unloaded_idp_MPa": r["swelling"]["idp_MPa"],
-            "unloaded": r["swelling"],
+            "idp_MPa": r.idp_MPa, "height_loss_mm": r.height_loss_mm,
+            "bulge_mm": r.bulge_mm, "bulge_max_mm": r.bulge_max_mm,
+            "nucleus_stress_MPa": self._nucleus(),
+            "unloaded_idp_MPa": r.swelling["idp_MPa"],
+            "unloaded": r.swelling,
             "experiment": {
                 "source": adams.source, "level": adams.level, "load": adams.load,
                 "value_MPa": adams.value_MPa, "sd_MPa": adams.sd_MPa,
@@ -353,12 +386,12 @@ class CompressionStudy:
                 "stress_path": "mid-sagittal line at mid-height, DG0 Cauchy stress, "
                                "compression positive, in the disc frame at mid-height",
             },
-            "dofs": r["dofs"], "newton_iterations": r["newton_iterations"],
-            "converged_increments": r["converged_increments"],
-            "case_seconds": round(r["seconds"], 2), "wall_time_s": round(wall, 2),
-            **provenance(self.config, mesh={"dofs": r["dofs"],
+            "dofs": r.dofs, "newton_iterations": r.newton_iterations,
+            "converged_increments": r.converged_increments,
+            "case_seconds": round(r.seconds, 2), "wall_time_s": round(wall, 2),
+            **provenance(self.config, mesh={"dofs": r.dofs,
                                             "refine": self.refine or self.config.mesh.refine},
-                         ranks_per_model=ranks, timings=r["timings"]),
+                         ranks_per_model=ranks, timings=r.timings),
         }
 
     def print_table(self) -> None:
@@ -387,7 +420,7 @@ class CompressionStudy:
         console.print(f"experiment: {exp['source']} ({exp['level']}, {exp['load']}): "
                       f"{exp['value_MPa']} +- {exp['sd_MPa']} MPa")
 
-    def write(self, path: Any) -> None:
+    def write(self, path: Path) -> None:
         """Write summary.json, increments.csv, stress_path.csv and the figures (rank 0)."""
         from spinefem.io.outputs import atomic_write_csv, atomic_write_json
 
@@ -399,7 +432,7 @@ class CompressionStudy:
         atomic_write_csv(path / "increments.csv",
                          ["level", "force_N", "idp_MPa", "height_loss_mm", "iterations"],
                          [[lv, row["force_N"], row["idp_MPa"][lv], row["height_loss_mm"][lv],
-                           row["iterations"]] for row in r["increments"]
+                           row["iterations"]] for row in r.increments
                           for lv in row["idp_MPa"]],
                          comments=[note, "every converged increment; force_N = 0 is the "
                                          "swollen unloaded state"])
@@ -407,88 +440,23 @@ class CompressionStudy:
                          ["level", "x_mm", "s_horizontal_MPa", "s_vertical_MPa", "region",
                           "in_nucleus"],
                          [[p["level"], p["x_mm"], p["s_horizontal_MPa"], p["s_vertical_MPa"],
-                           p["region"], int(p["in_nucleus"])] for p in r["stress_path"]],
+                           p["region"], int(p["in_nucleus"])] for p in r.stress_path],
                          comments=[note, "mid-sagittal path at mid-height, x_mm anterior "
                                          "positive from the disc centre; stresses compression "
                                          "positive (MPa) in the disc frame"])
         self.plot(path)
 
-    def plot(self, path: Any) -> None:
+    def plot(self, path: Path) -> None:
         """idp_force.png, stress_path.png and bulge.png with the experiments and sources."""
-        plt = _plt()
         r = self.result
         adams = _adams()
-        levels = list(r["idp_MPa"])
+        levels = list(r.idp_MPa)
         title = f"{self.segment} {self.stage}, {'follower' if self.follower else 'dead'} load"
-
-        fig, ax = plt.subplots(figsize=(5, 4))
-        for lv in levels:
-            ax.plot([row["force_N"] for row in r["increments"]],
-                    [row["idp_MPa"][lv] for row in r["increments"]], "-o", ms=3,
-                    label=f"spinefem {lv}")
-        ax.errorbar([ADAMS_FORCE_N], [adams.value_MPa], yerr=[adams.sd_MPa], fmt="s", color="k",
-                    capsize=4, label=f"{adams.source} ({adams.level}, mean +- SD)")
-        ax.set_xlabel("compressive force (N)")
-        ax.set_ylabel("intradiscal pressure (MPa)")
-        ax.set_title(title, fontsize=9)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(path / "idp_force.png", dpi=120)
-        plt.close(fig)
-
-        by_level = _path_by_level(r["stress_path"])
-        fig, axes = plt.subplots(1, len(levels), figsize=(5 * len(levels), 4), squeeze=False)
-        for ax, lv in zip(axes[0], levels, strict=True):
-            pts = by_level[lv]
-            x = [p["x_mm"] for p in pts]
-            ax.axhspan(adams.value_MPa - adams.sd_MPa, adams.value_MPa + adams.sd_MPa,
-                       color="0.85", label=f"{adams.source}: {adams.value_MPa} +- "
-                                           f"{adams.sd_MPa} MPa at 2000 N")
-            ax.plot(x, [p["s_horizontal_MPa"] for p in pts], "-o", ms=3, label="S_Hor")
-            ax.plot(x, [p["s_vertical_MPa"] for p in pts], "-s", ms=3, label="S_Ver")
-            ax.set_xlabel("antero-posterior position x (mm, anterior +)")
-            ax.set_ylabel("compressive stress (MPa)")
-            ax.set_title(f"{lv}: {self.force_N:g} N", fontsize=9)
-            if abs(self.force_N - ADAMS_FORCE_N) > 1e-9:
-                ax.text(0.02, 0.02, "the experimental band is for 2000 N", fontsize=7,
-                        transform=ax.transAxes)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
-        fig.suptitle(title, fontsize=10)
-        fig.tight_layout()
-        fig.savefig(path / "stress_path.png", dpi=120)
-        plt.close(fig)
-
-        sectors = [s for s in BULGE_SECTORS if len(BULGE_SECTORS[s]) == 1]
-        fig, ax = plt.subplots(figsize=(7, 4))
-        width = 0.8 / len(levels)
-        for k, lv in enumerate(levels):
-            pos = np.arange(len(sectors)) + k * width
-            ax.bar(pos, [r["bulge_mm"][lv][s] for s in sectors], width, label=f"{lv} mean")
-            ax.plot(pos, [r["bulge_max_mm"][lv][s] for s in sectors], "k_", ms=10)
-        ax.plot([], [], "k_", label="max")
-        ax.set_xticks(np.arange(len(sectors)) + 0.4 - width / 2,
-                      [s.replace("_", "\n") for s in sectors], fontsize=7)
-        ax.set_ylabel("radial bulge (mm, outward +)")
-        ax.set_title(f"{title}, {self.force_N:g} N (no experimental bulge data shipped)",
-                     fontsize=9)
-        ax.grid(alpha=0.3, axis="y")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(path / "bulge.png", dpi=120)
-        plt.close(fig)
-
-
-def dataclasses_asdict(obj: Any) -> dict[str, Any]:
-    """A dataclass as a dict (JSON-ready)."""
-    import dataclasses
-
-    return dataclasses.asdict(obj)
-
-
-def _path_by_level(points: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
-    out: dict[str, list[dict[str, Any]]] = {}
-    for p in points:
-        out.setdefault(p["level"], []).append(p)
-    return out
+        plot_idp_force(r.increments, levels, adams, ADAMS_FORCE_N, path / "idp_force.png",
+                       title)
+        plot_stress_path(r.stress_path, levels, adams, ADAMS_FORCE_N, self.force_N,
+                         path / "stress_path.png", title)
+        plot_bulge(r.bulge_mm, r.bulge_max_mm,
+                   [s for s in BULGE_SECTORS if len(BULGE_SECTORS[s]) == 1], levels,
+                   path / "bulge.png",
+                   f"{title}, {self.force_N:g} N (no experimental bulge data shipped)")

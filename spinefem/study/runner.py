@@ -19,8 +19,17 @@ from mpi4py import MPI
 
 from spinefem.errors import InputError
 
-__all__ = ["check_resume_params", "config_sha256", "continue_from_mark", "load_mark_state",
-           "on_root", "remove_states", "remove_temporaries", "run_cases", "save_mark_state"]
+# the resume protocol lives in spinefem.study.store; these names stay importable from here
+from spinefem.study.store import (
+    check_resume_params,
+    config_sha256,
+    load_mark_state,
+    remove_temporaries,
+    save_mark_state,
+)
+
+__all__ = ["check_resume_params", "config_sha256", "load_mark_state", "on_root",
+           "remove_temporaries", "run_cases", "save_mark_state"]
 
 
 def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],
@@ -79,155 +88,3 @@ def on_root[T](comm: MPI.Comm, work: Callable[[], T]) -> T:
     if error is not None:
         raise error
     return comm.bcast(result, root=0)
-
-
-# ------------------------------------------------------------------------------------------------
-# What defines a run, checked on --resume.
-
-
-def config_sha256(config: Any) -> str:
-    """The sha256 of ``config`` as canonical JSON, for a run record's ``config_sha256``.
-
-    It is taken of the resolved configuration (the --config file over the shipped calibration
-    and the defaults), so a changed value in either changes it; comments and key order do not.
-    """
-    import hashlib
-    import json
-
-    from spinefem.config import config_to_dict
-
-    text = json.dumps(config_to_dict(config), sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def check_resume_params(record: Any, stored: dict[str, Any] | None,
-                        params: dict[str, Any]) -> None:
-    """Refuse to resume the run of record ``record`` unless its ``stored`` params are ``params``.
-
-    ``params``: what defines the run (the options, and ``config_sha256`` from
-    :func:`config_sha256`). Raises an InputError of one line that names what differs (an
-    option with its stored value when that is short; a record without params says so) and the
-    fix. Touches no file and no communicator: call it on rank 0 and broadcast the verdict
-    before the run changes anything.
-    """
-    if not stored:  # a record of a version that recorded neither
-        raise InputError(f"--resume: {record} records neither the options nor the configuration "
-                         "it was run with (written by an earlier spinefem); use another --out, "
-                         "or --force to start again")
-    if stored == params:
-        return
-    differ = sorted(k for k in {*stored, *params} if stored.get(k) != params.get(k))
-    parts = []
-    options = [k if len(repr(stored.get(k))) > 40 else f"{k} = {stored.get(k)!r}"
-               for k in differ if k != "config_sha256"]
-    if options:
-        parts.append(f"other options ({', '.join(options)})")
-    if "config_sha256" in differ:
-        parts.append("another configuration (the --config file or the shipped calibration "
-                     "differs)" if stored.get("config_sha256") else
-                     "a configuration it did not record")
-    fix = ("resume with the same configuration, use another --out, or --force to start again"
-           if "config_sha256" in differ else "use another --out, or --force to start again")
-    raise InputError(f"--resume: {record} was run with {' and '.join(parts)}; {fix}")
-
-
-# ------------------------------------------------------------------------------------------------
-# The model state at the converged marks of a case, for --resume.
-
-
-def save_mark_state(seg: Any, directory: Any, extra: dict[str, Any] | None = None) -> None:
-    """Write the state of ``seg`` (:meth:`~spinefem.segment.Segment.save_state`) to ``directory``.
-
-    ``extra``: arrays of this rank that the continuation needs besides the model state (for
-    example a measurement reference whose values are per rank), written beside it as
-    ``extra_rank{r}of{n}.npz`` (write then rename). Collective on ``seg.comm``; on return every
-    rank's files are complete, so a case record that points to ``directory`` may be written.
-    """
-    from pathlib import Path
-
-    import numpy as np
-
-    directory = Path(directory)
-    seg.save_state(directory)
-    if extra is not None:
-        name = f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz"
-        tmp = directory / f".{name}.tmp.npz"
-        np.savez(tmp, **{k: np.asarray(v) for k, v in extra.items()})
-        tmp.replace(directory / name)
-        seg.comm.barrier()
-
-
-def load_mark_state(seg: Any, directory: Any, extra: bool = False) -> dict[str, Any] | None:
-    """Load a state written by :func:`save_mark_state` into ``seg`` (collective on ``seg.comm``).
-
-    Returns the ``extra`` arrays of this rank (an empty dict when ``extra`` is False), or None,
-    the model unchanged, when the state is missing, incomplete or does not fit this model (for
-    example another number of ranks).
-    """
-    from pathlib import Path
-
-    import numpy as np
-
-    directory = Path(directory)
-    arrays: dict[str, Any] = {}
-    ok = directory.is_dir()
-    if ok and extra:
-        try:
-            with np.load(directory / f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz") as data:
-                arrays = {k: data[k] for k in data.files}
-        except (OSError, ValueError, KeyError):
-            ok = False
-    if not seg.comm.allreduce(ok, op=MPI.LAND):
-        return None
-    if not seg.load_state(directory):
-        return None
-    return arrays
-
-
-def continue_from_mark(seg: Any, partial: dict[str, Any], cases: Any, name: str,
-                       what: str = "case") -> tuple[list[Any], dict[str, Any], dict | None]:
-    """Load the state of an interrupted moment ramp's last saved mark (collective).
-
-    ``partial``: the case record, with ``states`` and ``resume`` = {"state_dir", "n_states",
-    "progress", ...}; ``cases``: the directory of the state. Returns (the states recorded up to
-    that mark, the ``resume`` record, the progress for ``Segment.moment(resume=...)``), or
-    ``([], {}, None)``, the model unchanged, when the state does not fit this run.
-    """
-    import logging
-    from pathlib import Path
-
-    log = logging.getLogger(__name__)
-    info = partial["resume"]
-    if load_mark_state(seg, Path(cases) / info["state_dir"]) is not None:
-        states = list(partial["states"][: info["n_states"]])
-        if seg.comm.rank == 0:
-            log.info("%s: continuing from the pure moment %g N*m (%d states kept)", name,
-                     info["progress"]["moment_Nm"], len(states))
-        return states, dict(info), dict(info["progress"])
-    if seg.comm.rank == 0:
-        log.info("%s: the saved state does not fit this run (another number of ranks?); the "
-                 "%s starts again", name, what)
-    return [], {}, None
-
-
-def remove_states(cases: Any, stem: str, keep: str | None = None) -> None:
-    """Remove the state directories ``cases/stem.state*`` except ``keep`` (call on one rank)."""
-    import shutil
-    from pathlib import Path
-
-    for path in Path(cases).glob(f"{stem}.state*"):
-        if path.name != keep and path.is_dir():
-            shutil.rmtree(path, ignore_errors=True)
-
-
-def remove_temporaries(*directories: Any) -> None:
-    """Remove the temporary files of writes a killed run left in ``directories`` (one rank).
-
-    :func:`spinefem.io.outputs.atomic_write_bytes` writes ``.NAME.tmp-PID`` beside ``NAME`` and
-    renames it; a run killed in between leaves it behind. Call before a resumed run writes.
-    """
-    from pathlib import Path
-
-    for directory in directories:
-        for path in Path(directory).glob(".*.tmp-*"):
-            path.unlink(missing_ok=True)

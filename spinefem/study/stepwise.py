@@ -28,7 +28,9 @@ from typing import Any
 import numpy as np
 
 from spinefem.io.experiments import DIRECTIONS, STAGES, RomPoint
-from spinefem.study.rom import RomCurve, rom_table, rotation_at
+from spinefem.measures.rom import RomCurve, rom_table, rotation_at
+from spinefem.plots.stepwise import plot_stepwise
+from spinefem.study.base import Run, Study
 
 log = logging.getLogger(__name__)
 
@@ -83,49 +85,8 @@ def stage_order_check(rom: dict[str, dict[str, dict[str, float]]],
     return out
 
 
-def plot_stepwise(curves: Sequence[RomCurve], experiments: Sequence[RomPoint], direction: str,
-                  path: str | Path, title: str = "") -> None:
-    """One figure of one direction: a curve per stage, experimental points in the stage colour."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    mine = [c for c in curves if c.direction == direction]
-    levels = sorted({c.level for c in mine})
-    stages = [s for s in STAGES if any(c.stage == s for c in mine)]
-    cmap = plt.get_cmap("tab10")
-    colours = {s: cmap(STAGES.index(s) % 10) for s in stages}
-    fig, axes = plt.subplots(1, max(len(levels), 1), squeeze=False,
-                             figsize=(5.0 * max(len(levels), 1) + 2.6, 4.2))
-    for ax, level in zip(axes[0], levels, strict=False):
-        for stage in stages:
-            for c in mine:
-                if c.level == level and c.stage == stage:
-                    ax.plot(np.concatenate([[0.0], c.rotation_deg]),
-                            np.concatenate([[0.0], np.abs(c.moment_Nm)]), "-", lw=1.5,
-                            color=colours[stage], label=f"spinefem {stage}")
-            for source in sorted({p.source for p in experiments}):
-                pts = [p for p in experiments if p.level == level and p.direction == direction
-                       and p.stage == stage and p.source == source]
-                if pts:
-                    ax.plot([p.rotation_deg for p in pts], [p.moment_Nm for p in pts], "s",
-                            mfc="none", color=colours.get(stage, "k"),
-                            label=f"exp. {stage}: {source[:40]}")
-        ax.set_title(f"{level} {direction.replace('_', ' ')}", fontsize=10)
-        ax.set_xlabel("rotation (deg)")
-        ax.set_ylabel("moment (N m)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.02, 1.0))
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 @dataclass
-class StepwiseStudy:
+class StepwiseStudy(Study):
     """The step-wise protocol (see ``spinefem stepwise --help``): one ROM study per stage.
 
     ``experiments``: extra experimental points (any stages; each stage's points are plotted
@@ -174,49 +135,50 @@ class StepwiseStudy:
         return [*(p for s in self.stages for p in shipped_rom(s)),
                 *(p for p in self.experiments if p.stage in self.stages)]
 
-    def run(self, out: str | Path | None = None, force: bool = False,
-            resume: bool = False) -> dict[str, Any]:
-        """Run every stage (collective on COMM_WORLD) and write the results to ``out``.
+    @property
+    def params(self) -> dict[str, Any]:
+        """What defines the run: each stage's (checked by its own records)."""
+        return {stage: self._study(stage).params for stage in self.stages}
 
-        ``resume``: each stage resumes as ``spinefem rom --resume`` does; the records of every
-        stage are checked (:meth:`spinefem.study.rom.RomStudy.stored_cases`) before any stage runs,
-        so other options or another configuration are an InputError before any file changes.
+    def open(self, out: str | Path | None, force: bool, resume: bool, comm: Any) -> Run:
+        """Prepare ``out``; on --resume check the records of every stage before any runs.
+
+        Each stage is a ``spinefem rom`` run in ``out/stages/STAGE`` with its own case store
+        (:meth:`spinefem.study.rom.RomStudy.run`); other options or another configuration are
+        an InputError before any file changes. The study itself keeps no case records.
         """
-        import time
-
-        from mpi4py import MPI
-
         from spinefem.io.outputs import prepare_output_dir
-        from spinefem.study.runner import on_root, remove_temporaries
+        from spinefem.study.runner import on_root
+        from spinefem.study.store import CaseStore, remove_temporaries
 
-        comm = MPI.COMM_WORLD
-        start = time.perf_counter()
         path = None
         if out is not None:
             path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
         if path is not None and resume:
             def check() -> None:
                 for stage in self.stages:
-                    self._study(stage).stored_cases(path / "stages" / stage)
+                    study = self._study(stage)
+                    CaseStore(path / "stages" / stage / "cases", study.params).read_cases(
+                        study.case_names(), study.keep)
                 remove_temporaries(path)  # the stages' own: by their RomStudy.run
 
             on_root(comm, check)
+        return Run(path, force, resume, comm, CaseStore(None, {}, comm))
+
+    def solve(self, run: Run) -> None:
+        """Run every stage's ROM study, in protocol order, into ``stages/STAGE``."""
         self.curves = []
         for stage in self.stages:
             study = self._study(stage)
             log.info("step-wise protocol: stage %s (%d directions)", stage,
                      len(self.directions))
-            study.run(None if path is None else path / "stages" / stage, force=force,
-                      resume=resume)
+            study.run(None if run.path is None else run.path / "stages" / stage,
+                      force=run.force, resume=run.resume)
             self.studies[stage] = study
             self.curves.extend(study.curves)
-        self._collect(time.perf_counter() - start, comm.size)
-        if path is not None and comm.rank == 0:
-            self.write(path)
-        comm.barrier()
-        return self.summary
 
-    def _collect(self, wall: float, ranks: int) -> None:
+    def collect(self, wall: float, ranks: int) -> None:
+        """The summary of every stage's study (every rank)."""
         from spinefem.io.outputs import provenance
 
         rom = {s: st.summary["rom_deg"] for s, st in self.studies.items()}

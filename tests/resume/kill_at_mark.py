@@ -1,11 +1,14 @@
-"""Run the spinefem command line, SIGKILLed on rank 0 once a study has saved a given mark.
+"""Run the spinefem command line, SIGKILLed once a study has saved a given mark of a given case.
 
-    python kill_at_mark.py STUDY MARK -- spinefem arguments...
+    python kill_at_mark.py CASE:MARK -- spinefem arguments...
 
-STUDY is ``compression``, ``lifting`` or ``disc-response``; MARK the index the study passes to
-its ``_after_mark`` hook (for lifting and disc-response also the case: ``posture:mark`` with the
-posture index, ``stage_direction:mark``). The kill comes right after the case record that points
-to the saved state is written, like a power cut at the worst moment for the next write.
+CASE is the name of a case record (``flexion``, ``compression``, ``posture_0``,
+``disc_lateral_bending_left``), MARK the index of the mark. The script wraps the case store's
+real :meth:`spinefem.study.store.CaseStore.save_mark`: once it has saved the state of that mark
+and written the case record that points to it, rank 0 of the ranks that solve the case (the one
+that wrote the record) kills its own process, like a power cut at the worst moment for the next
+write. A run that never reaches the mark is not killed, so a test must check that it was
+(return code -9, or 9 from ``mpirun``).
 """
 
 from __future__ import annotations
@@ -17,48 +20,20 @@ import sys
 import spinefem  # noqa: F401  (orders the FEniCSx stack before mpi4py)
 
 
-def _kill(any_rank: bool = False) -> None:
-    """SIGKILL this process: on rank 0 of a model spread over all ranks (the one that writes the
-    record), or on whichever rank runs the case (``any_rank``: one rank per case)."""
-    from mpi4py import MPI
-
-    if any_rank or MPI.COMM_WORLD.rank == 0:
-        os.kill(os.getpid(), signal.SIGKILL)
-
-
 def main(argv: list[str]) -> int:
-    study, where, sep, *args = argv
+    where, sep, *args = argv
     assert sep == "--", argv
-    if study == "compression":
-        from spinefem.study.compression import CompressionStudy
+    case, mark = where.rsplit(":", 1)
+    from spinefem.study.store import CaseStore
 
-        def hook(self, mark):
-            if mark == int(where):
-                _kill()
+    save_mark = CaseStore.save_mark
 
-        CompressionStudy._after_mark = hook
-    elif study == "lifting":
-        import spinefem.study.lifting as lifting
+    def killing_save_mark(self, seg, name, k, record, extra=None):
+        save_mark(self, seg, name, k, record, extra)
+        if (name, k) == (case, int(mark)) and self.comm.rank == 0:
+            os.kill(os.getpid(), signal.SIGKILL)
 
-        index, mark = (int(v) for v in where.split(":"))
-
-        def hook(posture, m):
-            if (posture, m) == (index, mark):
-                _kill()
-
-        lifting._after_mark = hook
-    elif study == "disc-response":
-        from spinefem.study.disc_response import DiscResponseStudy
-
-        case, mark = where.rsplit(":", 1)
-
-        def hook(self, c, m):
-            if ("_".join(c), m) == (case, int(mark)):
-                _kill(any_rank=True)
-
-        DiscResponseStudy._after_mark = hook
-    else:
-        raise SystemExit(f"unknown study {study}")
+    CaseStore.save_mark = killing_save_mark
     from spinefem.cli import main as cli
 
     return cli(args)

@@ -4,9 +4,9 @@ resumed ends with the same result files as an uninterrupted run (serially and on
 run's files as they were (also for rom and stepwise, whose kill-and-resume tests are in
 tests/test_rom.py and tests/test_reliability.py).
 
-Each run is a ``spinefem`` subprocess on the coarse mesh (``kill_at_mark.py`` kills rank 0 right
-after the case record of a given mark is written); the reference is an uninterrupted run on the
-same number of ranks.
+Each run is a ``spinefem`` subprocess on the coarse mesh (``kill_at_mark.py`` kills the rank
+that writes a case's record right after the record of a given mark is written); the reference is
+an uninterrupted run on the same number of ranks.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import csv
 import io
 import json
 import math
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -47,8 +48,15 @@ def _spinefem(ranks: int, args: list[str]) -> subprocess.CompletedProcess:
     return _launch(ranks, ["-m", "spinefem", "-q", *args])
 
 
-def _killed(ranks: int, study: str, where: str, args: list[str]) -> subprocess.CompletedProcess:
-    return _launch(ranks, [str(KILLER), study, where, "--", "-q", *args])
+def _killed(ranks: int, where: str, args: list[str]) -> subprocess.CompletedProcess:
+    """``args`` run by ``kill_at_mark.py``, killed once case:mark ``where`` is saved."""
+    return _launch(ranks, [str(KILLER), where, "--", "-q", *args])
+
+
+def assert_killed(proc: subprocess.CompletedProcess, ranks: int) -> None:
+    """The run was SIGKILLed (not ended, nor failed otherwise): -9, or 9 from mpirun."""
+    expected = -signal.SIGKILL if ranks == 1 else signal.SIGKILL
+    assert proc.returncode == expected, (proc.returncode, proc.stderr[-2000:])
 
 
 def _inprocess(argv: list[str]) -> tuple[int, str]:
@@ -122,17 +130,20 @@ def _no_leftovers(out: Path) -> None:
     assert not left, left
 
 
-def _reference_and_killed(tmp_path: Path, ranks: int, args: list[str], study: str, where: str,
+def _reference_and_killed(tmp_path: Path, ranks: int, args: list[str], where: str,
                           record: str) -> tuple[Path, Path, dict]:
-    """An uninterrupted run in tmp_path/reference and one SIGKILLed at ``where`` in
-    tmp_path/killed; returns both directories and the killed run's record ``cases/record``."""
+    """An uninterrupted run in tmp_path/reference and one SIGKILLed at case:mark ``where`` in
+    tmp_path/killed; returns both directories and the killed run's record ``cases/record``,
+    which must be incomplete and point to a saved state."""
     reference = tmp_path / "reference"
     res = _spinefem(ranks, [*args, "--out", str(reference)])
     assert res.returncode == 0, res.stderr[-2000:]
     out = tmp_path / "killed"
-    killed = _killed(ranks, study, where, [*args, "--out", str(out)])
-    assert killed.returncode != 0
-    return reference, out, json.loads((out / "cases" / record).read_text())
+    assert_killed(_killed(ranks, where, [*args, "--out", str(out)]), ranks)
+    case = json.loads((out / "cases" / record).read_text())
+    assert case["complete"] is False, case
+    assert (out / "cases" / case["resume"]["state_dir"]).is_dir(), case["resume"]
+    return reference, out, case
 
 
 def _resumed(ranks: int, args: list[str], out: Path) -> None:
@@ -150,8 +161,8 @@ COMPRESSION = ["compression", "--config", str(COARSE), "--segment", "L4-L5", "--
 
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_killed_compression_resumes_to_the_same_numbers(tmp_path, ranks):
-    reference, out, case = _reference_and_killed(tmp_path, ranks, COMPRESSION, "compression",
-                                                 "2", "compression.json")
+    reference, out, case = _reference_and_killed(tmp_path, ranks, COMPRESSION, "compression:2",
+                                                 "compression.json")
     assert case["complete"] is False and case["resume"]["mark"] == 2
     assert (out / "cases" / case["resume"]["state_dir"]).is_dir()
     assert not (out / "summary.json").exists()
@@ -163,7 +174,7 @@ def test_killed_compression_resumes_to_the_same_numbers(tmp_path, ranks):
 
 
 def test_killed_after_the_swelling_resumes_from_the_swollen_state(tmp_path):
-    reference, out, case = _reference_and_killed(tmp_path, 1, COMPRESSION, "compression", "0",
+    reference, out, case = _reference_and_killed(tmp_path, 1, COMPRESSION, "compression:0",
                                                  "compression.json")
     assert case["resume"]["mark"] == 0 and len(case["increments"]) == 1
     _resumed(1, COMPRESSION, out)
@@ -202,7 +213,7 @@ LIFTING = ["lifting", "--config", str(COARSE), "--mass-kg", "10", "--trunk-flexi
 
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_killed_lifting_resumes_to_the_same_numbers(tmp_path, ranks):
-    reference, out, case = _reference_and_killed(tmp_path, ranks, LIFTING, "lifting", "0:2",
+    reference, out, case = _reference_and_killed(tmp_path, ranks, LIFTING, "posture_0:2",
                                                  "posture_0.json")
     assert case["complete"] is False and abs(case["resume"]["load_factor"] - 0.5) < 1e-12
     assert (out / "cases" / case["resume"]["state_dir"]).is_dir()
@@ -226,6 +237,51 @@ def test_killed_lifting_resumes_to_the_same_numbers(tmp_path, ranks):
     _same_files(reference, out, ["summary.json", "postures.csv", "posture_0.csv"], ranks)
 
 
+def test_lifting_stopped_by_the_time_budget_resumes_to_the_same_numbers(tmp_path, monkeypatch):
+    """--max-minutes, then --resume: a posture stopped by the time budget after a saved mark
+    stays open (exit 3, the record points to the mark's state) and the resumed run ends with
+    the numbers of an uninterrupted one. The clock jumps past the budget once the second mark
+    is saved, so the stop comes at a known point of the ramp whatever the machine's speed."""
+    import time
+
+    from spinefem.occupational.lifting import TIMED_OUT
+    from spinefem.study.store import CaseStore
+
+    reference = tmp_path / "reference"
+    code, err = _inprocess([*LIFTING, "--out", str(reference)])
+    assert code == 0, err
+
+    save_mark, clock = CaseStore.save_mark, time.time
+    late: list[bool] = []
+
+    def save_then_late(self, seg, name, k, record, extra=None):
+        save_mark(self, seg, name, k, record, extra)
+        if (name, k) == ("posture_0", 2):
+            late.append(True)
+
+    monkeypatch.setattr(CaseStore, "save_mark", save_then_late)
+    monkeypatch.setattr(time, "time", lambda: clock() + (1e9 if late else 0.0))
+    out = tmp_path / "budget"
+    code, err = _inprocess([*LIFTING, "--out", str(out), "--max-minutes", "60"])
+    monkeypatch.undo()
+    assert code == 3 and late, err
+    summary = json.loads((out / "summary.json").read_text())
+    (posture,) = summary["postures"]
+    assert not summary["converged"] and posture["error"].startswith(TIMED_OUT), posture["error"]
+    assert 0.5 <= posture["load_factor"] < 1.0
+    case = json.loads((out / "cases" / "posture_0.json").read_text())
+    assert case["complete"] is False and case["resume"]["mark"] >= 2
+    assert (out / "cases" / case["resume"]["state_dir"]).is_dir()
+    assert (out / "cases" / "swelling.state").is_dir()
+    assert json.loads((out / "cases" / "lifting.json").read_text())["complete"] is False
+
+    code, err = _inprocess([*LIFTING, "--out", str(out), "--resume"])
+    assert code == 0, err
+    _same_files(reference, out, ["summary.json", "postures.csv", "posture_0.csv",
+                                 "cases/posture_0.json", "cases/lifting.json"])
+    _no_leftovers(out)
+
+
 # ------------------------------------------------------------------------------------------------
 # disc-response
 
@@ -238,7 +294,7 @@ def test_killed_disc_response_resumes_to_the_same_numbers(tmp_path, ranks):
     """Serially the kill comes after flexion completed; on 2 ranks the two cases run at once,
     one per rank, and flexion may or may not have completed when lateral bending is killed."""
     reference, out, case = _reference_and_killed(tmp_path, ranks, DISC_RESPONSE,
-                                                 "disc-response", "disc_lateral_bending_left:1",
+                                                 "disc_lateral_bending_left:1",
                                                  "disc_lateral_bending_left.json")
     if ranks == 1:
         assert json.loads((out / "cases" / "disc_flexion.json").read_text())["complete"]
@@ -293,7 +349,7 @@ def test_resume_with_another_configuration_is_one_line_exit_2(tmp_path, args):
 
 def test_check_resume_params_names_what_differs_and_the_fix():
     from spinefem.errors import InputError
-    from spinefem.study.runner import check_resume_params
+    from spinefem.study.store import check_resume_params
 
     run = {"force_N": 300.0, "segment": "L4-L5", "config_sha256": "a" * 64}
     check_resume_params("r.json", dict(run), run)  # the same run: no error

@@ -141,7 +141,7 @@ def test_compression_files_and_columns(compression):
 
 def test_pressure_rises_with_compression(compression):
     study, _ = compression
-    idp = [row["idp_MPa"]["L4-L5"] for row in study.result["increments"]]
+    idp = [row["idp_MPa"]["L4-L5"] for row in study.result.increments]
     assert len(idp) >= 6
     assert np.all(np.diff(idp) > 0), idp
     assert idp[-1] > 5 * idp[0]

@@ -1,0 +1,117 @@
+"""What every study shares: its output directory, its case store, the order of a run.
+
+A study (:class:`Study`) runs in five steps, collective on ``MPI.COMM_WORLD``:
+
+1. :meth:`Study.open`: prepare ``--out`` (never over results without ``--force``), and on rank 0
+   (:func:`spinefem.study.runner.on_root`) read and check the stored case records on
+   ``--resume`` (before any file changes) or clear the states of an earlier run;
+2. :meth:`Study.solve`: the cases not kept, dealt to groups of ranks
+   (:func:`spinefem.study.runner.run_cases`), each writing its record and mark states through
+   the :class:`~spinefem.study.store.CaseStore`;
+3. :meth:`Study.collect`: the summary, the same on every rank;
+4. :meth:`Study.write`: the tables, ``summary.json`` and the figures, on rank 0;
+5. a barrier, so that every rank returns once the files are there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from mpi4py import MPI
+
+from spinefem.study.store import CaseStore
+
+__all__ = ["Run", "Study"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """One run of a study: where it writes, as what it was asked, what it found there.
+
+    ``path``: the output directory (None: nothing is written); ``store``: its case store;
+    ``done``: the complete case records kept from an earlier run, by case name; ``partial``:
+    the interrupted ones that continue from their last saved mark.
+    """
+
+    path: Path | None
+    force: bool
+    resume: bool
+    comm: Any
+    store: CaseStore
+    done: Mapping[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+    partial: Mapping[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+
+
+class Study:
+    """The run of a study; subclasses give :attr:`params`, the cases and the four steps."""
+
+    summary: dict[str, Any]
+
+    @property
+    def params(self) -> dict[str, Any]:
+        """What defines the run's cases (the options and the configuration's sha256)."""
+        raise NotImplementedError
+
+    def case_names(self) -> list[str]:
+        """The names of the case records the run writes (``DIR/cases/NAME.json``)."""
+        raise NotImplementedError
+
+    def keep(self, record: dict[str, Any]) -> bool:
+        """Whether a complete stored ``record`` is kept on --resume (else solved again)."""
+        return True
+
+    def open(self, out: str | Path | None, force: bool, resume: bool, comm: Any) -> Run:
+        """Prepare ``out`` and its case store (collective on ``comm``).
+
+        ``resume``: the stored records of :meth:`case_names` are read and checked on rank 0
+        (an InputError on every rank, before any file changes, if they are of other params)
+        and a killed run's temporaries are removed; without it, no state of an earlier run of
+        these cases remains.
+        """
+        from spinefem.io.outputs import prepare_output_dir
+        from spinefem.study.runner import on_root
+
+        if out is None:
+            return Run(None, force, resume, comm, CaseStore(None, self.params, comm))
+        path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
+        store = CaseStore(path / "cases", self.params, comm)
+        done, partial = on_root(comm, lambda: store.prepare(self.case_names(), resume,
+                                                            self.keep))
+        return Run(path, force, resume, comm, store, done, partial)
+
+    def solve(self, run: Run) -> None:
+        """Solve the cases ``run`` did not keep (collective on ``run.comm``)."""
+        raise NotImplementedError
+
+    def collect(self, wall: float, ranks: int) -> None:
+        """Set :attr:`summary` from the cases (every rank)."""
+        raise NotImplementedError
+
+    def write(self, path: Path) -> None:
+        """Write the result files to ``path`` (rank 0)."""
+        raise NotImplementedError
+
+    def run(self, out: str | Path | None = None, force: bool = False, resume: bool = False,
+            comm: Any = None) -> dict[str, Any]:
+        """Run the study, write it to ``out``, return the summary (the same on every rank).
+
+        Collective on ``comm`` (default COMM_WORLD).
+
+        ``force``: write over earlier results in ``out``. ``resume``: continue the run in
+        ``out`` (the same options and configuration, else an InputError before any file
+        changes): the complete cases are kept, an interrupted one continues from its last
+        saved mark with the same numbers as an uninterrupted run.
+        """
+        comm = MPI.COMM_WORLD if comm is None else comm
+        start = time.perf_counter()
+        run = self.open(out, force, resume, comm)
+        self.solve(run)
+        self.collect(time.perf_counter() - start, comm.size)
+        if run.path is not None and comm.rank == 0:
+            self.write(run.path)
+        comm.barrier()
+        return self.summary
