@@ -1,9 +1,10 @@
 """Disc loads and stresses of a worker lifting or carrying (load model, then the FE segment).
 
-The task comes from --task FILE (TOML, see spinefem/task.py and spinefem/data/task_*.toml) or
---canonical NAME, and the options below override it (or build it from the defaults). The load
-model gives compression, shear and moments at L4-L5 and L5-S1 (with the NIOSH limits); unless
---no-fe, the intact L4-S1 model is swollen and loaded with them (see spinefem/lifting.py).
+The task comes from --task FILE (TOML, see spinefem/occupational/task.py and
+spinefem/data/task_*.toml) or --canonical NAME, and the options below override it (or build it
+from the defaults). The load model gives compression, shear and moments at L4-L5 and L5-S1
+(with the NIOSH limits); unless --no-fe, the intact L4-S1 model is swollen and loaded with them
+(see spinefem/occupational/lifting.py).
 
 Writes DIR/summary.json (loads, idp_MPa, sector peaks, limits and margins, provenance),
 DIR/postures.csv, DIR/posture_<i>.csv (every increment of each posture), DIR/posture.png
@@ -50,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run the FE model (default) or the load model only (--no-fe)")
     parser.add_argument("--axial-moment-cap-Nm", type=float, default=None,
                         help="cap on the passive axial moment (N*m, default 10; see "
-                             "spinefem/lifting.py)")
+                             "spinefem/occupational/lifting.py)")
     parser.add_argument("--max-minutes", type=float, default=None,
                         help="wall-time budget: a ramp still running then stops and is reported "
                              "at its last converged load fraction (exit code 3); --resume "

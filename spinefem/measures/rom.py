@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -33,10 +34,10 @@ class RomCurve:
     stage: str
     moment_Nm: list[float] = field(default_factory=list)
     rotation_deg: list[float] = field(default_factory=list)
-    coupled_deg: list[tuple[float, float, float]] = field(default_factory=list)
+    coupled_deg: list[tuple[float, ...]] = field(default_factory=list)
 
     def add(self, moment_Nm: float, rotation_deg: float,
-            coupled_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+            coupled_deg: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
         """Append a converged increment."""
         self.moment_Nm.append(float(moment_Nm))
         self.rotation_deg.append(float(rotation_deg))
@@ -86,7 +87,8 @@ def rom_table(curves: Sequence[RomCurve]) -> tuple[list[str], list[list[object]]
     return header, rows
 
 
-def summary_rom(curves: Sequence[RomCurve]) -> tuple[dict, dict]:
+def summary_rom(curves: Sequence[RomCurve]) -> tuple[dict[str, dict[str, float]],
+                                                     dict[str, dict[str, Any]]]:
     """ROM at the peak and neutral zones, keyed by level then direction (or NZ pair)."""
     rom: dict[str, dict[str, float]] = {}
     nz_branch: dict[str, dict[str, float]] = {}
@@ -94,7 +96,7 @@ def summary_rom(curves: Sequence[RomCurve]) -> tuple[dict, dict]:
         rom.setdefault(c.level, {})[c.direction] = c.rom_deg
         nz_branch.setdefault(c.level, {})[c.direction] = neutral_zone(c.moment_Nm,
                                                                       c.rotation_deg)
-    nz: dict[str, dict[str, float]] = {}
+    nz: dict[str, dict[str, Any]] = {}
     for level, branches in nz_branch.items():
         for name, pair in NZ_PAIRS.items():
             present = [abs(branches[d]) for d in pair if d in branches]

@@ -139,7 +139,7 @@ class _Ramp:
         self.marks = study.marks()
         self.rows: list[dict[str, Any]] = []
         self.swelling: dict[str, Any] = {}
-        self.ref: Snapshot | None = None
+        self.ref = Snapshot(q={}, radial={}, height_mm={})  # the swollen state, once known
         # where the state of the last saved mark is: {"state_dir", "mark", "n_rows", ...}
         self.saved: dict[str, Any] = {}
         self.its0 = 0
@@ -166,10 +166,12 @@ class _Ramp:
         state, mark 0); sets :attr:`saved` when the state fits this run, else leaves it empty
         (the case starts again).
         """
-        info = partial["resume"] if partial is not None else None
-        arrays = None if info is None else self.store.load_mark(self.seg, info, extra=True)
+        if partial is None:
+            return None
+        info = partial["resume"]
+        arrays = self.store.load_mark(self.seg, info, extra=True)
         if arrays is None:
-            if info is not None and self.seg.comm.rank == 0:
+            if self.seg.comm.rank == 0:
                 log.info("compression: the saved state does not fit this run (another number "
                          "of ranks?); the study starts again")
             return None
@@ -326,9 +328,16 @@ class CompressionStudy(Study):
                                 ranks_per_case=run.comm.size, comm=run.comm)[0]
         run.store.complete("compression", self.result)
 
+    @property
+    def case(self) -> CompressionCase:
+        """The record of the case of the last run."""
+        if self.result is None:
+            raise RuntimeError("CompressionStudy: no result before run()")
+        return self.result
+
     def idp_at(self, force_N: float) -> dict[str, float]:
         """IDP per level at ``force_N`` (MPa), interpolated in the recorded increments."""
-        rows = self.result.increments
+        rows = self.case.increments
         f = np.array([r["force_N"] for r in rows])
         return {lv: float(np.interp(force_N, f, [r["idp_MPa"][lv] for r in rows]))
                 if f.min() <= force_N <= f.max() + 1e-9 else float("nan")
@@ -336,7 +345,7 @@ class CompressionStudy(Study):
 
     def _nucleus(self) -> dict[str, dict[str, Any]]:
         """The nucleus stresses of each level: on the stress path and over the volume."""
-        r = self.result
+        r = self.case
         nucleus = {}
         for lv, pts in by_level(r.stress_path).items():
             inside = [p for p in pts if p["in_nucleus"]]
@@ -353,7 +362,7 @@ class CompressionStudy(Study):
         """The summary of the case (every rank)."""
         from spinefem.io.outputs import provenance
 
-        r = self.result
+        r = self.case
         adams = _adams()
         at = self.idp_at(ADAMS_FORCE_N)
         self.summary = {
@@ -424,7 +433,7 @@ class CompressionStudy(Study):
         """Write summary.json, increments.csv, stress_path.csv and the figures (rank 0)."""
         from spinefem.io.outputs import atomic_write_csv, atomic_write_json
 
-        r = self.result
+        r = self.case
         note = (f"spinefem compression: {self.segment} {self.stage}, "
                 f"{'follower' if self.follower else 'dead'} load {self.force_N:g} N; "
                 "provenance in summary.json")
@@ -448,7 +457,7 @@ class CompressionStudy(Study):
 
     def plot(self, path: Path) -> None:
         """idp_force.png, stress_path.png and bulge.png with the experiments and sources."""
-        r = self.result
+        r = self.case
         adams = _adams()
         levels = list(r.idp_MPa)
         title = f"{self.segment} {self.stage}, {'follower' if self.follower else 'dead'} load"

@@ -231,7 +231,7 @@ class DiscResponseStudy(Study):
         from spinefem.io.outputs import provenance
 
         idp: dict[str, dict[str, dict[str, float]]] = {}
-        idp0: dict[str, dict[str, float]] = {}
+        idp0: dict[str, dict[str, float] | None] = {}
         lateral: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
         bulge: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
         rotation: dict[str, dict[str, dict[str, float]]] = {}

@@ -100,16 +100,17 @@ def _posture_csv(path: Path, increments: Sequence[Mapping[str, Any]]) -> None:
 class LiftingStudy(Study):
     """A task's postures: the load model, then (``fe``) the FE segment (``spinefem lifting``).
 
-    ``model``: a built :class:`LiftingModel` to reuse (its configuration and options are the
-    run's); ``max_seconds``: wall-time budget from the start of the run: a ramp still running
-    then stops at its last converged increment and is reported as not converged (``error``
-    says so); the posture stays open, and ``--resume`` continues it.
+    ``model``: a built :class:`LiftingModel` to reuse (its configuration is the run's, and
+    ``options`` should be its options); ``max_seconds``: wall-time budget from the start of
+    the run: a ramp still running then stops at its last converged increment and is reported
+    as not converged (``error`` says so); the posture stays open, and ``--resume`` continues
+    it.
     """
 
     task: Task
     config: Any = None
     fe: bool = True
-    options: LiftingOptions | None = None
+    options: LiftingOptions = field(default_factory=LiftingOptions)
     load_params: LoadModelParameters | None = None
     model: LiftingModel | None = None
     max_seconds: float | None = None
@@ -125,8 +126,6 @@ class LiftingStudy(Study):
     _store: CaseStore | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
-        self.options = self.options or (self.model.options if self.model is not None
-                                        else LiftingOptions())
         if self.model is not None:
             self.config = self.model.config
         elif self.config is None:
@@ -165,9 +164,12 @@ class LiftingStudy(Study):
         """
         import time
 
+        from spinefem.errors import InputError
         from spinefem.io.outputs import prepare_output_dir
         from spinefem.study.runner import on_root
 
+        if out is None:
+            raise InputError("lifting: --out is required")
         path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
         self._deadline = None if self.max_seconds is None else \
             time.time() + float(self.max_seconds)
@@ -195,17 +197,19 @@ class LiftingStudy(Study):
     # -------------------------------------------------------------- the postures
     def solve(self, run: Run) -> None:
         """Every posture in order: kept, or solved (continued) on the FE model."""
+        path, cases = run.path, run.store.directory
+        assert path is not None and cases is not None
         todo = [n for n in self.case_names() if n not in run.done]
         if self.fe and self.model is None and todo:
             self.model = LiftingModel(self.config, comm=run.comm, options=self.options,
-                                      swollen=run.store.directory / "swelling.state")
+                                      swollen=cases / "swelling.state")
         self._entries, self.results, self._interrupted = [], [], False
         for pl in self.postures:
             name = f"posture_{pl.index}"
             if name in run.done:
                 entry = run.done[name]["entry"]
                 if self.fe and run.comm.rank == 0:
-                    _posture_csv(run.path / f"{name}.csv", run.done[name]["increments"])
+                    _posture_csv(path / f"{name}.csv", run.done[name]["increments"])
                 self._entries.append(entry)
                 log.info("posture %d kept from the earlier run", pl.index)
                 continue
@@ -225,8 +229,8 @@ class LiftingStudy(Study):
     def _posture(self, pl: PostureLoads, run: Run) -> PostureResult:
         """Ramp one posture on the FE model, saving its marks; write its CSV (rank 0)."""
         name = f"posture_{pl.index}"
-        store, model = run.store, self.model
-        assert model is not None and store.directory is not None
+        store, model, path = run.store, self.model, run.path
+        assert model is not None and store.directory is not None and path is not None
         partial = run.partial.get(name)
         resume_from = None
         if partial is not None:
@@ -240,7 +244,7 @@ class LiftingStudy(Study):
 
         res = model.run_posture(pl, deadline=self._deadline, on_mark=save, resume=resume_from)
         if run.comm.rank == 0:
-            _posture_csv(run.path / f"{name}.csv", res.increments)
+            _posture_csv(path / f"{name}.csv", res.increments)
         return res
 
     def _entry(self, pl: PostureLoads, res: PostureResult | None) -> dict[str, Any]:
@@ -353,6 +357,7 @@ def run_task(task: Task, out: Any, config: Any = None, comm: MPI.Comm = MPI.COMM
     or stopped by the time budget) continues from its last mark, with the same numbers as an
     uninterrupted run. Once every posture is complete the states are removed.
     """
+    options = options or (model.options if model is not None else LiftingOptions())
     study = LiftingStudy(task, config=config, fe=fe, options=options, load_params=params,
                          model=model, max_seconds=max_seconds)
     return study.run(out, force=force, resume=resume, comm=comm)

@@ -104,7 +104,8 @@ def save_mark_state(seg: Any, directory: str | Path,
     if extra is not None:
         name = f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz"
         tmp = directory / f".{name}.tmp.npz"
-        np.savez(tmp, **{k: np.asarray(v) for k, v in extra.items()})
+        arrays: dict[str, Any] = {k: np.asarray(v) for k, v in extra.items()}
+        np.savez(tmp, **arrays)
         tmp.replace(directory / name)
         seg.comm.barrier()
 
