@@ -264,6 +264,7 @@ def bench_b2(config: Any, comm: MPI.Comm = MPI.COMM_WORLD, refine: int | None = 
     converges, so a run stopped early still shows its progress.
     """
     from spinefem.study.rom import RomStudy
+    from spinefem.study.store import CaseStore
 
     kw: dict[str, Any] = {} if directions is None else {"directions": list(directions)}
     study = RomStudy(config, segment="L4-S1", stage="intact", moment_Nm=moment_Nm,
@@ -273,10 +274,11 @@ def bench_b2(config: Any, comm: MPI.Comm = MPI.COMM_WORLD, refine: int | None = 
     probe = _Probe()
     solves0 = round(probe.timers0[_NEWTON + " (calls)"])
     cache: dict = {}  # RomStudy.run keeps its models private; the same loop, with the model kept
-    by_dir = study.solve_directions({}, cache, None if out is None else Path(out), comm)
-    results = [by_dir[d] for d in study.directions]
+    store = CaseStore(None if out is None else Path(out) / "cases", study.params, comm)
+    study.cases = study.solve_cases({}, cache, store, comm)
+    results = [study.cases[d] for d in study.directions]
     wall = time.perf_counter() - probe.t0
-    study._collect(results, wall, comm.size)
+    study.collect(wall, comm.size)
     seg = cache.get("segment")
     phases = _segment_phases(seg) if seg is not None else {}
     # every converged solver increment (swelling, ramps, regula-falsi landings, releases) and
@@ -287,18 +289,18 @@ def bench_b2(config: Any, comm: MPI.Comm = MPI.COMM_WORLD, refine: int | None = 
     from dolfinx.common import timing
 
     solves = comm.allreduce(timing(_NEWTON)[0] - solves0 if root else 0)
-    dofs = results[0]["dofs"] if results else 0
+    dofs = results[0].dofs if results else 0
     rec = probe.end(comm, case="B2", dofs=dofs, increments=increments, iterations=iterations,
                     segment_phases=phases, world=comm,
                     group_size=seg.comm.size if seg is not None else None,
                     refine=seg.refine if seg is not None else refine,
-                    directions={r["direction"]: {"increments": r["increments"],
-                                                 "newton_iterations": r["newton_iterations"],
-                                                 "seconds": r["seconds"]} for r in results},
+                    directions={r.direction: {"increments": r.increments,
+                                              "newton_iterations": r.newton_iterations,
+                                              "seconds": r.seconds} for r in results},
                     rom_deg=study.summary.get("rom_deg"),
-                    mirrored={d: by_dir[d]["mirrored_from"] for d in study.directions
-                              if "mirrored_from" in by_dir[d]},
-                    recorded_states=sum(r["increments"] for r in results))
+                    mirrored={r.direction: r.mirrored_from for r in results
+                              if r.mirrored_from is not None},
+                    recorded_states=sum(r.increments for r in results))
     rec["failed_increments"] = max(solves - increments, 0)
     return rec
 

@@ -22,10 +22,14 @@ of z in this distribution plus everything the next increment depends on:
 A file is written under a temporary name, then renamed, so a killed run leaves either the old
 state or the new one. A state can be loaded only by a model of the same configuration on the
 same number of ranks.
+
+A mark state (:func:`save_mark_state`) is such a directory with, beside it, arrays of each rank
+that the continuation of a study's case needs besides the model state.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -36,7 +40,8 @@ import numpy as np
 if TYPE_CHECKING:
     from spinefem.segment import Segment
 
-__all__ = ["checkpoint", "load_state", "restore", "save_state"]
+__all__ = ["checkpoint", "load_mark_state", "load_state", "restore", "save_mark_state",
+           "save_state"]
 
 
 def checkpoint(seg: Segment) -> Any:
@@ -123,3 +128,47 @@ def load_state(seg: Segment, directory: str | Path) -> bool:
     seg.solver.restore()
     seg.solver.load_factor = float(data["load_factor"])
     return True
+
+
+def save_mark_state(seg: Any, directory: str | Path,
+                    extra: Mapping[str, Any] | None = None) -> None:
+    """Write the state of ``seg`` (:func:`save_state`) to ``directory``.
+
+    ``extra``: arrays of this rank that the continuation needs besides the model state (for
+    example a measurement reference whose values are per rank), written beside it as
+    ``extra_rank{r}of{n}.npz`` (write then rename). Collective on ``seg.comm``; on return every
+    rank's files are complete, so a case record that points to ``directory`` may be written.
+    """
+    directory = Path(directory)
+    seg.save_state(directory)
+    if extra is not None:
+        name = f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz"
+        tmp = directory / f".{name}.tmp.npz"
+        arrays: dict[str, Any] = {k: np.asarray(v) for k, v in extra.items()}
+        np.savez(tmp, **arrays)
+        tmp.replace(directory / name)
+        seg.comm.barrier()
+
+
+def load_mark_state(seg: Any, directory: str | Path,
+                    extra: bool = False) -> dict[str, Any] | None:
+    """Load a state written by :func:`save_mark_state` into ``seg`` (collective on ``seg.comm``).
+
+    Returns the ``extra`` arrays of this rank (an empty dict when ``extra`` is False), or None,
+    the model unchanged, when the state is missing, incomplete or does not fit this model (for
+    example another number of ranks).
+    """
+    directory = Path(directory)
+    arrays: dict[str, Any] = {}
+    ok = directory.is_dir()
+    if ok and extra:
+        try:
+            with np.load(directory / f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz") as data:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError, KeyError):
+            ok = False
+    if not seg.comm.allreduce(ok, op=MPI.LAND):
+        return None
+    if not seg.load_state(directory):
+        return None
+    return arrays

@@ -44,7 +44,7 @@ def extrapolated_rotation_at(moments: Sequence[float], rotations: Sequence[float
     earlier one. Beyond the last point the rotation is extrapolated along the last two points:
     a rotation-control run stops at the first increment past the largest target moment and may
     end short of it, where the objective still needs a value. This is what sets it apart from
-    :func:`spinefem.study.rom.rotation_at`, which reads the curves of the ROM studies (moments
+    :func:`spinefem.measures.rom.rotation_at`, which reads the curves of the ROM studies (moments
     by magnitude, sorted, all points kept, NaN outside the curve).
     """
     mm = np.concatenate([[0.0], np.asarray(moments, float)])

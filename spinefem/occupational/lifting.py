@@ -393,8 +393,8 @@ class LiftingModel:
                  options: LiftingOptions | None = None,
                  marks: Sequence[float] = MARKS,
                  swollen: Any = None) -> None:
+        from spinefem.checkpoint import load_mark_state, save_mark_state
         from spinefem.segment import Segment
-        from spinefem.study.runner import load_mark_state, save_mark_state
 
         self.options = options or LiftingOptions()
         self.marks = sorted({float(m) for m in marks} | {1.0})
@@ -452,7 +452,7 @@ class LiftingModel:
 
         From the mark state of ``resume`` if it fits the model, else from the swollen state.
         """
-        from spinefem.study.runner import load_mark_state
+        from spinefem.checkpoint import load_mark_state
 
         seg = self.seg
         if resume is not None and load_mark_state(seg, resume["state_dir"]) is not None:
@@ -519,7 +519,7 @@ class LiftingModel:
         ``self.marks[k - 1]`` below 1, with what a continuation needs besides the model state
         (``load_factor``, ``increments`` so far, ``iterations`` so far). ``resume``: such a
         ``progress`` plus ``state_dir``, a model state saved at that mark
-        (:func:`spinefem.study.runner.save_mark_state`); the ramp continues from there, with the
+        (:func:`spinefem.checkpoint.save_mark_state`); the ramp continues from there, with the
         same numbers as an uninterrupted one (if the state does not fit, the posture starts
         again).
         """

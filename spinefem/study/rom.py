@@ -18,9 +18,7 @@ import numpy as np
 
 from spinefem.io.experiments import RomPoint
 from spinefem.measures.rom import (
-    NZ_PAIRS,
     RomCurve,
-    neutral_zone,
     rom_table,
     rotation_at,
     summary_rom,
@@ -31,8 +29,7 @@ from spinefem.study.store import CaseStore
 
 log = logging.getLogger(__name__)
 
-__all__ = ["NZ_PAIRS", "RomCase", "RomCurve", "RomStudy", "mirrored_case", "neutral_zone",
-           "plot_rom", "rom_table", "rotation_at", "summary_rom"]
+__all__ = ["RomCase", "RomStudy", "mirrored_case"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -343,17 +340,6 @@ class RomStudy(Study):
             store.write(target, by_dir[target])
         return by_dir
 
-    def solve_directions(self, done: Mapping[str, Any], cache: dict, path: Path | None,
-                         comm: Any) -> dict[str, dict[str, Any]]:
-        """:meth:`solve_cases` with the records as JSON and the store of ``path/cases``.
-
-        For a caller that keeps the group's model in ``cache`` across runs (the B2 benchmark).
-        """
-        store = CaseStore(None if path is None else Path(path) / "cases", self.params, comm)
-        cases = self.solve_cases({d: RomCase.from_json(r) for d, r in done.items()}, cache,
-                                 store, comm)
-        return {d: c.to_json() for d, c in cases.items()}
-
     def mirror_plan(self, todo: Sequence[str], done: Mapping[str, RomCase]) -> dict[str, str]:
         """The directions of ``todo`` to derive by reflection: {derived: source}.
 
@@ -421,14 +407,6 @@ class RomStudy(Study):
             "mirrored": {d: self.cases[d].mirrored_from for d in self.directions
                          if self.cases[d].mirrored_from is not None},
         }
-
-    def _collect(self, results: Sequence[Any], wall: float, ranks: int) -> None:
-        """:meth:`collect` of the records ``results`` (JSON or :class:`RomCase`).
-
-        For a caller of :meth:`solve_directions`.
-        """
-        self.cases = {c.direction: c for c in map(RomCase.from_json, results)}
-        self.collect(wall, ranks)
 
     def write(self, path: Path) -> None:
         """Write rom.csv, summary.json and rom.png (rank 0)."""

@@ -19,17 +19,7 @@ from mpi4py import MPI
 
 from spinefem.errors import InputError
 
-# the resume protocol lives in spinefem.study.store; these names stay importable from here
-from spinefem.study.store import (
-    check_resume_params,
-    config_sha256,
-    load_mark_state,
-    remove_temporaries,
-    save_mark_state,
-)
-
-__all__ = ["check_resume_params", "config_sha256", "load_mark_state", "on_root",
-           "remove_temporaries", "run_cases", "save_mark_state"]
+__all__ = ["on_root", "run_cases"]
 
 
 def run_cases[T](cases: Sequence[T], work: Callable[[T, MPI.Comm], Any],

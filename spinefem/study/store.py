@@ -27,14 +27,12 @@ from typing import Any
 
 from mpi4py import MPI
 
-import numpy as np
-
+from spinefem.checkpoint import load_mark_state, save_mark_state
 from spinefem.errors import InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CaseStore", "check_resume_params", "config_sha256", "load_mark_state",
-           "remove_temporaries", "save_mark_state"]
+__all__ = ["CaseStore", "check_resume_params", "config_sha256", "remove_temporaries"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -88,50 +86,6 @@ def check_resume_params(record: Any, stored: Mapping[str, Any] | None,
 
 # ------------------------------------------------------------------------------------------------
 # The model state at a converged mark.
-
-
-def save_mark_state(seg: Any, directory: str | Path,
-                    extra: Mapping[str, Any] | None = None) -> None:
-    """Write the state of ``seg`` (:meth:`~spinefem.segment.Segment.save_state`) to ``directory``.
-
-    ``extra``: arrays of this rank that the continuation needs besides the model state (for
-    example a measurement reference whose values are per rank), written beside it as
-    ``extra_rank{r}of{n}.npz`` (write then rename). Collective on ``seg.comm``; on return every
-    rank's files are complete, so a case record that points to ``directory`` may be written.
-    """
-    directory = Path(directory)
-    seg.save_state(directory)
-    if extra is not None:
-        name = f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz"
-        tmp = directory / f".{name}.tmp.npz"
-        arrays: dict[str, Any] = {k: np.asarray(v) for k, v in extra.items()}
-        np.savez(tmp, **arrays)
-        tmp.replace(directory / name)
-        seg.comm.barrier()
-
-
-def load_mark_state(seg: Any, directory: str | Path,
-                    extra: bool = False) -> dict[str, Any] | None:
-    """Load a state written by :func:`save_mark_state` into ``seg`` (collective on ``seg.comm``).
-
-    Returns the ``extra`` arrays of this rank (an empty dict when ``extra`` is False), or None,
-    the model unchanged, when the state is missing, incomplete or does not fit this model (for
-    example another number of ranks).
-    """
-    directory = Path(directory)
-    arrays: dict[str, Any] = {}
-    ok = directory.is_dir()
-    if ok and extra:
-        try:
-            with np.load(directory / f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz") as data:
-                arrays = {k: data[k] for k in data.files}
-        except (OSError, ValueError, KeyError):
-            ok = False
-    if not seg.comm.allreduce(ok, op=MPI.LAND):
-        return None
-    if not seg.load_state(directory):
-        return None
-    return arrays
 
 
 def remove_temporaries(*directories: str | Path) -> None:
@@ -286,8 +240,8 @@ class CaseStore:
 
         ``record``: the case record to write, whose ``resume`` points to
         :meth:`state_name` ``(name, mark)``; ``extra``: arrays of this rank saved beside the
-        state (:func:`save_mark_state`). When the record is written the state is complete, so
-        a run killed at any moment leaves a record that points to a whole state.
+        state (:func:`spinefem.checkpoint.save_mark_state`). When the record is written the state
+        is complete, so a run killed at any moment leaves a record that points to a whole state.
         """
         if self.directory is None:
             return
@@ -301,8 +255,8 @@ class CaseStore:
                   extra: bool = False) -> dict[str, Any] | None:
         """Load the state a record's ``resume`` points to into ``seg`` (collective).
 
-        Returns the extra arrays of this rank (see :func:`load_mark_state`), or None, the model
-        unchanged, when the state is missing or does not fit this model.
+        Returns the extra arrays of this rank (see :func:`spinefem.checkpoint.load_mark_state`),
+        or None, the model unchanged, when the state is missing or does not fit this model.
         """
         if self.directory is None:
             return None

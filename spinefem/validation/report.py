@@ -115,7 +115,7 @@ def _rom_figure(result: Result, figures: Path, experiments: Sequence[Any]) -> li
     Only the data of the result's stage; None (the run's own figure is copied) without user
     data of that stage or without a rom.csv.
     """
-    from spinefem.study.rom import plot_rom
+    from spinefem.plots.rom import plot_rom
 
     csv_path = result.path / "rom.csv"
     stage = str(result.summary.get("stage", "intact"))

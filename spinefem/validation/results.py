@@ -3,7 +3,7 @@
 Each study writes a summary.json into its ``--out`` directory; :func:`find_results` recognises
 the study by the keys of that summary (and, for ``disc-response``, its CSV). ROM curves are read
 from the rom.csv of ``spinefem rom`` and ``spinefem stepwise``; the model rotation at a target
-moment is the curve linearly interpolated there (:func:`spinefem.study.rom.rotation_at`).
+moment is the curve linearly interpolated there (:func:`spinefem.measures.rom.rotation_at`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from spinefem.study.rom import RomCurve, rotation_at
+from spinefem.measures.rom import RomCurve, rotation_at
 from spinefem.validation.acceptance import LEVEL
 
 log = logging.getLogger(__name__)
