@@ -21,7 +21,8 @@ import numpy as np
 
 from spinefem.cli import main as cli
 from spinefem.io.outputs import atomic_write_csv, atomic_write_text
-from spinefem.occupational.lifting import LEVELS, TissueLimits
+from spinefem.names import LEVELS
+from spinefem.occupational.lifting import TissueLimits
 
 log = logging.getLogger("lifting_comparison")
 

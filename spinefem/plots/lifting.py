@@ -7,7 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from spinefem.occupational.lifting import LEVELS, TissueLimits
+from spinefem.names import LEVELS
+from spinefem.occupational.lifting import TissueLimits
 from spinefem.occupational.loadmodel import PostureLoads
 from spinefem.occupational.task import Task
 
