@@ -151,7 +151,7 @@ def test_failure_on_one_rank_stops_both_quickly(tmp_path):
     assert elapsed < 30, elapsed
 
 
-KILLER = ROOT / "tests" / "resume" / "kill_at_mark.py"
+KILLER = ROOT / "tests" / "study" / "kill_at_mark.py"
 
 
 def _rom_args(out):

@@ -58,7 +58,7 @@ def test_resume_continues_an_interrupted_direction_from_its_last_mark(mpi_tmp_pa
     from spinefem.study.rom import RomStudy
     from spinefem.study.store import CaseStore
 
-    cfg = load_config(Path(__file__).parent / "data" / "coarse.toml")
+    cfg = load_config(Path(__file__).parents[1] / "data" / "coarse.toml")
 
     def study():
         return RomStudy(cfg, segment="L4-L5", stage="disc", directions=["flexion"],

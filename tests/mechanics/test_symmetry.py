@@ -28,7 +28,7 @@ from spinefem.mechanics.symmetry import (
 from spinefem.segment import Segment
 from spinefem.study.rom import RomCase, RomStudy
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 COARSE = str(ROOT / "tests" / "data" / "coarse.toml")
 SIX = ("flexion", "extension", "lateral_bending_left", "lateral_bending_right",
        "axial_rotation_left", "axial_rotation_right")

@@ -3,7 +3,7 @@
 Each script is run as its own process (as a user runs it) with the coarse configuration and the
 cheapest options that still run its command: one direction, a low moment where the figure does
 not fix it, few ramp points, the load model alone for the lifting tasks (their FE ramps are
-tested in tests/lifting), one evaluation of the calibration. One number of each run is checked
+tested in tests/occupational), one evaluation of the calibration. One number of each run is checked
 against the value the script gives today (relative 1e-6 for the FE results, which agree to about
 1e-12 between runs; the load model is closed-form). The report and the lifting comparison read
 the outputs of the other scripts. Serial only: each script is one process on one rank.

@@ -2,7 +2,7 @@
 resumed ends with the same result files as an uninterrupted run (serially and on 2 ranks);
 --resume with other options or another configuration is one line and exit 2, and leaves the
 run's files as they were (also for rom and stepwise, whose kill-and-resume tests are in
-tests/test_rom.py and tests/test_reliability.py).
+tests/study/test_rom.py and tests/test_reliability.py).
 
 Each run is a ``spinefem`` subprocess on the coarse mesh (``kill_at_mark.py`` kills the rank
 that writes a case's record right after the record of a given mark is written); the reference is

@@ -1,6 +1,6 @@
 """End to end on the real L4-L5 disc (geometry builder, seed materials): slow, not in the suite.
 
-Run with ``pytest -m slow tests/core/test_disc_slow.py`` (about a minute serially).
+Run with ``pytest -m slow tests/test_segment_slow.py`` (about a minute serially).
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ import pytest
 from spinefem.config import load_config
 from spinefem.segment import Segment
 
-COARSE = Path(__file__).parents[1] / "data" / "coarse.toml"
+COARSE = Path(__file__).parent / "data" / "coarse.toml"
 #: the arrays of a state file (spinefem.checkpoint): resumed runs read exactly these
 ARRAYS = {"z", "modes", "values", "bodies", "alpha", "swelling", "neutral_levels", "neutral",
           "load_factor", "dofs", "followers"}
