@@ -280,19 +280,29 @@ def load_config(path: str | Path | None = None, root: type = ModelConfig,
     if path is None:
         return parse_config(overlay, root)
     path = Path(path)
+    data = read_toml(path, "config")
+    return parse_config(merge(overlay, _resolve_paths(data, path.parent)), root)
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """The table of the TOML file ``path``.
+
+    A missing, unreadable or malformed file is one InputError that starts with ``what`` (e.g.
+    ``config``, ``task``).
+    """
+    path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise InputError(f"config: file '{path}' does not exist; give an existing TOML "
+        raise InputError(f"{what}: file '{path}' does not exist; give an existing TOML "
                          "file") from None
     except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise InputError(f"config: cannot read '{path}' ({exc.__class__.__name__}); give a "
+        raise InputError(f"{what}: cannot read '{path}' ({exc.__class__.__name__}); give a "
                          "readable UTF-8 TOML file") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"config: '{path}' is not valid TOML: {exc}") from None
-    return parse_config(merge(overlay, _resolve_paths(data, path.parent)), root)
+        raise InputError(f"{what}: '{path}' is not valid TOML: {exc}") from None
 
 
 #: keys whose values are file paths: relative ones are taken relative to the TOML file

@@ -38,6 +38,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from spinefem.config import read_toml
 from spinefem.errors import InputError
 from spinefem.parameters import check, format_value, param, validate
 
@@ -266,20 +267,7 @@ def parse_task(data: dict[str, Any]) -> Task:
 
 def load_task(path: str | Path) -> Task:
     """Read a task from a TOML file."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"task: file '{path}' does not exist; give an existing TOML "
-                         "file") from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise InputError(f"task: cannot read '{path}' ({exc.__class__.__name__}); give a "
-                         "readable UTF-8 TOML file") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"task: '{path}' is not valid TOML: {exc}") from None
-    return parse_task(data)
+    return parse_task(read_toml(path, "task"))
 
 
 # Command-line option -> (table, key) in the task layout.

@@ -23,6 +23,7 @@ from spinefem.measures.rom import (
     rotation_at,
     summary_rom,
 )
+from spinefem.names import DIRECTIONS
 from spinefem.plots.rom import plot_rom
 from spinefem.study.base import Run, Study
 from spinefem.study.store import CaseStore
@@ -174,9 +175,7 @@ class RomStudy(Study):
     config: Any
     segment: str = "L4-S1"
     stage: str = "intact"
-    directions: Sequence[str] = ("flexion", "extension", "lateral_bending_left",
-                                 "lateral_bending_right", "axial_rotation_left",
-                                 "axial_rotation_right")
+    directions: Sequence[str] = DIRECTIONS
     moment_Nm: float = 10.0
     control: str = "moment"
     max_rotation_deg: float = 20.0
