@@ -152,6 +152,9 @@ def build_segment(anatomy: SegmentAnatomy, refine: int = 1, comm: MPI.Comm = MPI
             gmsh.model.remove()
             if owner:
                 gmsh.finalize()
+    if data.cell_tags is None or data.facet_tags is None:
+        raise RuntimeError("the gmsh model gave no cell or facet tags: every region and "
+                           "surface of the segment model is a physical group")
     data.cell_tags.name = "cell_tags"
     data.facet_tags.name = "facet_tags"
     data.mesh.name = "mesh"

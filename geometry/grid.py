@@ -232,8 +232,8 @@ def build_disc_grid(disc: DiscAnatomy, divisions: MeshDivisions,
         xy[ring(nq + layer)] = (1 - f) * inner + f * outer
 
     # quads
-    ii, jj = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
-    ii, jj = ii.ravel(), jj.ravel()
+    gi, gj = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
+    ii, jj = gi.ravel(), gj.ravel()
     core_q = np.column_stack([core_index(ii, jj), core_index(ii + 1, jj),
                               core_index(ii + 1, jj + 1), core_index(ii, jj + 1)])
     k, k1 = np.arange(nc), np.roll(np.arange(nc), -1)

@@ -107,25 +107,25 @@ def validate_outline(p: npt.ArrayLike, name: str = "outline") -> np.ndarray:
     values, a self-intersecting polygon, or one that is not star-shaped about its centroid (the
     O-grid joins the centroid region to every boundary point by straight radial lines).
     """
-    p = np.asarray(p, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 2:
+    pts = np.asarray(p, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 2:
         raise InputError(f"{name}: expected points with two coordinates (x, y) in mm, got shape "
-                         f"{p.shape}")
-    if len(p) > 1 and np.allclose(p[0], p[-1]):
-        p = p[:-1]
-    if len(p) < MIN_POINTS:
-        raise InputError(f"{name}: {len(p)} points given, at least {MIN_POINTS} are needed")
-    if not np.all(np.isfinite(p)):
+                         f"{pts.shape}")
+    if len(pts) > 1 and np.allclose(pts[0], pts[-1]):
+        pts = pts[:-1]
+    if len(pts) < MIN_POINTS:
+        raise InputError(f"{name}: {len(pts)} points given, at least {MIN_POINTS} are needed")
+    if not np.all(np.isfinite(pts)):
         raise InputError(f"{name}: contains a non-finite coordinate")
-    if self_intersects(p):
+    if self_intersects(pts):
         raise InputError(f"{name}: the outline self-intersects; give a simple closed polygon")
-    if area(p) < 0.0:
-        p = p[::-1].copy()
-    p = p - centroid(p)
-    if not is_star_shaped(p):
+    if area(pts) < 0.0:
+        pts = pts[::-1].copy()
+    pts = pts - centroid(pts)
+    if not is_star_shaped(pts):
         raise InputError(f"{name}: the outline is not star-shaped about its centroid; every ray "
                          "from the centroid must cross it once")
-    return p
+    return pts
 
 
 def is_star_shaped(p: npt.ArrayLike) -> bool:
@@ -180,10 +180,10 @@ class Curve:
 
     def point(self, s: npt.ArrayLike) -> np.ndarray:
         """Points at arc lengths s (mm, taken modulo the length)."""
-        s = np.mod(np.asarray(s, dtype=float), self.length)
+        sm = np.mod(np.asarray(s, dtype=float), self.length)
         closed = np.vstack([self.p, self.p[:1]])
-        return np.column_stack([np.interp(s, self.s, closed[:, 0]),
-                                np.interp(s, self.s, closed[:, 1])])
+        return np.column_stack([np.interp(sm, self.s, closed[:, 0]),
+                                np.interp(sm, self.s, closed[:, 1])])
 
     def arclength_at_angle(self, theta: float) -> float:
         """Arc length (from point 0) where the ray from the origin at angle theta (rad) crosses."""

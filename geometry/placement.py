@@ -93,7 +93,7 @@ def level_frames(anatomy: SegmentAnatomy) -> dict[str, Frame]:
     tilt = _tilts(anatomy)
     r5 = rotation_y(tilt["L5"])
     out = {}
-    d = anatomy.l4_l5
+    d: DiscAnatomy = anatomy.l4_l5
     half = _mid_height(d) / 2 + d.endplate_thickness
     p = r5 @ np.array([0.0, 0.0, anatomy.l5_body_height / 2 - d.endplate_thickness])
     out["L4-L5"] = _frame(p - rotation_y(tilt["L4-L5"]) @ np.array([0.0, 0.0, -half]),
