@@ -28,7 +28,7 @@ def compile_once(cache_dir: str, element: str) -> dict[str, float]:
     import dolfinx
     import numpy as np
 
-    from spinefem.forms import Annulus, BonyEndplate, Nucleus
+    from spinefem.forms import Annulus, BonyEndplate, Material, Nucleus
     from spinefem.forms.mixed import MixedFormulation
     from spinefem.geometry.tags import ANNULUS, LEVELS, Region, tag
 
@@ -48,7 +48,8 @@ def compile_once(cache_dir: str, element: str) -> dict[str, float]:
                       dtype=np.int32)
     tags = dolfinx.mesh.meshtags(mesh, 3, cells, values)
 
-    materials, sectors = {}, {}
+    materials: dict[int, Material] = {}
+    sectors: dict[int, str] = {}
     annulus_mat, nucleus, endplate = Annulus(), Nucleus(), BonyEndplate()
     for level in LEVELS:
         for r in ANNULUS:

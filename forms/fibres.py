@@ -21,13 +21,14 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 from mpi4py import MPI
 
 import dolfinx
 import dolfinx.fem.petsc
 import numpy as np
+import numpy.typing as npt
 import ufl
 
 from spinefem.errors import InputError
@@ -68,7 +69,7 @@ def compute_fibres(
     facet_tags: dolfinx.mesh.MeshTags,
     inner_tags: Sequence[int],
     outer_tags: Sequence[int],
-    axis: Sequence[float] | ufl.core.expr.Expr = (0.0, 0.0, 1.0),
+    axis: npt.ArrayLike | ufl.core.expr.Expr = (0.0, 0.0, 1.0),
     alpha_outer_deg: float = 25.0,
     alpha_inner_deg: float = 46.0,
     cell_tags: dolfinx.mesh.MeshTags | None = None,
@@ -109,7 +110,7 @@ def compute_fibres(
     mesh.topology.create_connectivity(tdim - 1, tdim)
     V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
     V3 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1, (3,)))
-    if cell_tags is None:
+    if cell_tags is None or annulus_tags is None:  # both None or neither (checked above)
         dx = ufl.Measure("dx", domain=mesh)
         n_cells = mesh.topology.index_map(tdim)
         cells = np.arange(n_cells.size_local + n_cells.num_ghosts, dtype=np.int32)
@@ -144,7 +145,7 @@ def compute_fibres(
         a, zero * t_ * dx, bcs=bcs,
         petsc_options_prefix="spinefem_fibres_", petsc_options=options,
         jit_options=jit_options(kernel_flags=False))
-    s = problem.solve()
+    s = cast(dolfinx.fem.Function, problem.solve())  # one form, so one Function
     if problem.solver.getConvergedReason() <= 0:
         raise RuntimeError(f"fibre Laplace solve failed: {problem.solver.getConvergedReason()}")
     s.name = "s"

@@ -140,13 +140,11 @@ def mixed_density(
         if fibre_1 is None or fibre_2 is None:
             raise InputError("Annulus energy needs fibre_1 and fibre_2")
         W = material.strain_energy(F, fibre_1, fibre_2, a1, a2)
-    else:
-        W = None
-    if isinstance(material, Nucleus):
+    elif isinstance(material, Nucleus):
         g3 = material.growth_stretch(dT) ** 3
         psi = g3 * material.strain_energy(F / material.growth_stretch(dT)) + p * (J - g3)
         return psi if _is_inf(kappa) else psi - g3 * p**2 / (2 * kappa)
-    if W is None:
+    else:
         W = material.strain_energy(F)
     psi = W + p * (J - 1)
     return psi if _is_inf(kappa) else psi - p**2 / (2 * kappa)
@@ -264,14 +262,18 @@ class MixedFormulation:
                               metadata={"quadrature_degree": quadrature_degree})
         self.F = ufl.variable(ufl.Identity(3) + ufl.grad(self.u))
 
-        annulus_tags = [t for t, m in materials.items() if isinstance(m, Annulus)]
+        annuli = {t: m for t, m in materials.items() if isinstance(m, Annulus)}
+        annulus_tags = list(annuli)
         self.sectors: SectorFields | None = None
         self._fibres: tuple[ufl.core.expr.Expr, ufl.core.expr.Expr] | None = None
         if annulus_tags:
             if isinstance(sector_coefficients, SectorFields):
                 self.sectors = sector_coefficients
             else:
-                tables = {t: materials[t].sectors for t in annulus_tags}
+                if sector_coefficients is None:
+                    raise InputError(
+                        f"annulus tags {annulus_tags} need sector_coefficients (tag -> sector)")
+                tables = {t: annuli[t].sectors for t in annulus_tags}
                 self.sectors = sector_fields(mesh, cell_tags,
                                              {t: sector_coefficients[t] for t in annulus_tags},
                                              tables)
@@ -298,7 +300,14 @@ class MixedFormulation:
         self._scalar_forms: dict[Any, dolfinx.fem.Form] = {}
 
     @staticmethod
-    def _validate(mesh, materials, fibres, sector_coefficients, element, quadrature_degree):
+    def _validate(
+        mesh: dolfinx.mesh.Mesh,
+        materials: Mapping[int, Material],
+        fibres: Any,
+        sector_coefficients: SectorFields | Mapping[int, str] | None,
+        element: str,
+        quadrature_degree: int,
+    ) -> dict[int, Material]:
         if element not in ELEMENTS:
             raise InputError(f"element = {element!r} is not one of {', '.join(ELEMENTS)}")
         if isinstance(quadrature_degree, bool) or not isinstance(quadrature_degree, int) \
@@ -331,6 +340,8 @@ class MixedFormulation:
         p = self.p if p is None else p
         material = self._symbolic[material]
         if isinstance(material, Annulus):
+            if self._fibres is None or self.sectors is None:
+                raise RuntimeError("an annulus material without fibres or sector fields")
             return mixed_density(material, self.F, p, fibre_1=self._fibres[0],
                                  fibre_2=self._fibres[1], a1=self.sectors.a1, a2=self.sectors.a2)
         return mixed_density(material, self.F, p, dT=self.swelling)
@@ -375,9 +386,9 @@ class MixedFormulation:
         for t in tags:
             self.materials[t] = new
         if isinstance(new, Annulus) and self.sectors is not None:
-            tables = {t: (new.sectors if t in tags else self.materials[t].sectors)
-                      for t in self.sectors.tag_sectors if isinstance(self.materials.get(t),
-                                                                      Annulus)}
+            annuli = {t: m for t, m in self.materials.items() if isinstance(m, Annulus)}
+            tables = {t: (new.sectors if t in tags else annuli[t].sectors)
+                      for t in self.sectors.tag_sectors if t in annuli}
             if set(tables) == set(self.sectors.tag_sectors):
                 self.sectors.set(tables)
             else:
@@ -388,8 +399,9 @@ class MixedFormulation:
     def compile(self, form_compiler_options: dict | None = None,
                 jit_options: dict | None = None) -> CompiledForms:
         """JIT-compile energy, residual and tangent (``dolfinx.fem.form``); collective."""
-        kw = {"form_compiler_options": form_compiler_options,
-              "jit_options": self.jit_options if jit_options is None else jit_options}
+        kw: dict[str, Any] = {
+            "form_compiler_options": form_compiler_options,
+            "jit_options": self.jit_options if jit_options is None else jit_options}
         return CompiledForms(dolfinx.fem.form(self.energy, **kw),
                              dolfinx.fem.form(self.residual, **kw),
                              dolfinx.fem.form(self.jacobian, **kw))
