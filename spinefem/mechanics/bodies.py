@@ -25,6 +25,7 @@ from collections.abc import Mapping, Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from spinefem.errors import InputError
 from spinefem.mechanics import kinematics as kin
@@ -67,7 +68,7 @@ class RigidBody:
 
     """
 
-    def __init__(self, name: str, reference_point: Sequence[float], facet_tags=None,
+    def __init__(self, name: str, reference_point: ArrayLike, facet_tags=None,
                  tags: Sequence[int] = ()) -> None:
         self.name = str(name)
         self.reference_point = np.asarray(reference_point, dtype=float).reshape(3)

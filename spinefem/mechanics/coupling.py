@@ -84,8 +84,23 @@ def _assemble_owned(b: PETSc.Vec, form: fem.Form) -> None:
     """
     with b.localForm() as loc:
         loc.set(0.0)
-    fem_petsc.assemble_vector(b, form)
+    # dolfinx registers the (Vec, Form) variant by functools.singledispatch, which mypy reads
+    # as the (Form, constants) signature only
+    fem_petsc.assemble_vector(b, form)  # type: ignore[arg-type]
     b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+
+def _displacement_space(W: fem.FunctionSpace, displacement: int | str | None) -> fem.FunctionSpace:
+    """The displacement space in W: W itself (None), ``W.sub(displacement)``, or by "auto".
+
+    "auto" is None for a blocked 3-vector space (block size 3), else subspace 0.
+    """
+    if displacement == "auto":
+        displacement = None if W.dofmap.index_map_bs == 3 else 0
+    if isinstance(displacement, str):
+        raise InputError(f"displacement = {displacement!r} must be a subspace index, None "
+                         "or 'auto'")
+    return W if displacement is None else W.sub(displacement)
 
 
 class _Slaves:
@@ -161,9 +176,7 @@ class RigidCoupling:
         self.w_offset = imap.local_range[0] * bs
         self.n_global = imap.size_global * bs
 
-        if displacement == "auto":
-            displacement = None if bs == 3 else 0
-        U = self.W if displacement is None else self.W.sub(displacement)
+        U = _displacement_space(self.W, displacement)
         gdim = self.W.mesh.geometry.dim
         if gdim != 3:
             raise InputError(f"rigid coupling needs a 3-D mesh, got gdim = {gdim}")
@@ -174,8 +187,8 @@ class RigidCoupling:
         # coordinates and the map to W's unrolled local numbering).
         comps = []
         for i in range(3):
-            Ui, umap = U.sub(i).collapse()
-            comps.append((Ui, np.concatenate([np.asarray(m) for m in umap]).astype(np.int32),
+            Ui, sub_map = U.sub(i).collapse()
+            comps.append((Ui, np.concatenate([np.asarray(m) for m in sub_map]).astype(np.int32),
                           Ui.tabulate_dof_coordinates()))
         is_slave = np.zeros(self.n_owned, dtype=bool)
         self._slaves: list[_Slaves] = []
@@ -183,15 +196,15 @@ class RigidCoupling:
             if body.facet_tags is None:
                 raise InputError(f"rigid body {body.name} has no facet tags")
             facets = body.facet_tags.indices[np.isin(body.facet_tags.values, body.tags)]
-            loc, cmp, X = [], [], []
+            locs, cmp, X = [], [], []
             for i, (Ui, umap, xdof) in enumerate(comps):
                 d = fem.locate_dofs_topological(Ui, fdim, facets)
                 parent = umap[d]
                 keep = parent < self.n_owned
-                loc.append(parent[keep])
+                locs.append(parent[keep])
                 cmp.append(np.full(int(keep.sum()), i, dtype=np.int32))
                 X.append(xdof[d[keep]])
-            loc = np.concatenate(loc)
+            loc = np.concatenate(locs)
             if np.any(is_slave[loc]):
                 raise InputError(f"interface of rigid body {body.name} shares nodes with another "
                                  "body's interface")
@@ -578,6 +591,8 @@ class RigidCoupling:
 
     def _create_reduced_matrix(self) -> PETSc.Mat:
         """K_r pattern: the PtAP pattern plus a dense block over all body dofs (last rank)."""
+        if self._Kr_ptap is None:
+            raise RuntimeError("the reduced tangent's pattern needs the first P^T K P")
         K = self._Kr_ptap.duplicate(copy=False)
         K.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
         if self.comm.rank == self.owner:
@@ -630,8 +645,10 @@ class RigidCoupling:
         if isinstance(form, ufl.Form):
             from spinefem.forms.mixed import jit_options
 
-            form = fem.form(form, jit_options=jit_options(kernel_flags=False))
-        return self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
+            compiled = fem.form(form, jit_options=jit_options(kernel_flags=False))
+        else:
+            compiled = form
+        return self.comm.allreduce(fem.assemble_scalar(compiled), op=MPI.SUM)
 
 
 __all__ = ["RigidCoupling"]

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from spinefem.errors import InputError
 from spinefem.mechanics import kinematics
@@ -159,6 +160,7 @@ class FacetSpring:
     reference_cranial: np.ndarray
     law: FacetLaw = dataclasses.field(default_factory=FacetLaw)
     point_cranial: np.ndarray | None = None
+    _set: _FacetSet = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         what = f"facet spring {self.name}"
@@ -167,19 +169,22 @@ class FacetSpring:
         if not isinstance(self.law, FacetLaw):
             raise InputError(f"{what}: law must be a FacetLaw, got {type(self.law).__name__}")
         pc = self.point_caudal if self.point_cranial is None else self.point_cranial
+        points = {}
         for attr, value in (("point_caudal", self.point_caudal), ("point_cranial", pc),
                             ("reference_caudal", self.reference_caudal),
                             ("reference_cranial", self.reference_cranial)):
             p = as_points(value, f"{what} {attr}")
             if p.shape != (1, 3):
                 raise InputError(f"{what}: {attr} must be one point (3,), got {p.shape}")
+            points[attr] = p[0]
             object.__setattr__(self, attr, p[0])
         n = _unit(as_points(self.normal, f"{what} normal"), what)
         if n.shape != (1, 3):
             raise InputError(f"{what}: normal must be one vector (3,)")
         object.__setattr__(self, "normal", n[0])
         object.__setattr__(self, "_set", _FacetSet(
-            self.caudal, self.cranial, self.point_caudal[None], self.point_cranial[None],
+            self.caudal, self.cranial, points["point_caudal"][None],
+            points["point_cranial"][None],
             self.normal[None], self.reference_caudal, self.reference_cranial, [self.law]))
 
     @property
@@ -217,6 +222,7 @@ class FacetJoint:
     name: str
     level: str
     springs: tuple[FacetSpring, ...]
+    _set: _FacetSet = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         springs = tuple(self.springs)
@@ -240,10 +246,10 @@ class FacetJoint:
 
     @classmethod
     def from_landmarks(
-        cls, level: str, caudal: str, cranial: str, points: np.ndarray, normals: np.ndarray,
+        cls, level: str, caudal: str, cranial: str, points: ArrayLike, normals: ArrayLike,
         labels: Sequence[str], reference_caudal: np.ndarray, reference_cranial: np.ndarray,
         law: FacetLaw | None = None, laws: Mapping[str, FacetLaw] | None = None,
-        points_cranial: np.ndarray | None = None, name: str | None = None,
+        points_cranial: ArrayLike | None = None, name: str | None = None,
     ) -> FacetJoint:
         """Springs at ``points`` (m, 3) along ``normals`` (m, 3, caudal frame), one per label.
 

@@ -71,6 +71,7 @@ class Ligament:
     reference_a: np.ndarray
     reference_b: np.ndarray
     law: LigamentLaw
+    _lref: np.ndarray = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         xa = as_points(self.insertion_a, f"ligament {self.name} insertion_a")

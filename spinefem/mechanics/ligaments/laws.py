@@ -429,7 +429,7 @@ class LigamentOptions:
             raise InputError(f"ligament {ligament!r} unknown; expected one of {LIGAMENT_NAMES}")
         law = default_law(ligament, level, self.dataset)
         if ligament == "CL" and self.reference_strain_scale_CL != 1.0:
-            if not hasattr(law, "reference_strain"):
+            if not isinstance(law, ToeRegionLaw | BilinearLaw | PintarLaw):
                 raise InputError(f"ligaments.reference_strain_scale_CL: the {self.dataset} law "
                                  "of CL has no reference strain; keep the factor at 1")
             law = dataclasses.replace(
