@@ -112,7 +112,8 @@ def load_state(seg: Segment, directory: str | Path) -> bool:
         for k, (m, v) in enumerate(zip(modes, values, strict=True)):
             body.set_dof(k, str(m), float(v))
     seg.coupling.set_constraint_scale(data["alpha"])
-    seg.formulation.swelling.value = float(data["swelling"])
+    # dolfinx annotates the Constant.value setter with an array; it takes a scalar (np.copyto)
+    seg.formulation.swelling.value = float(data["swelling"])  # type: ignore[assignment]
     followers = np.atleast_1d(data.get("followers", np.zeros(0)))
     if followers.size == len(seg.followers):
         for f, magnitude in zip(seg.followers, followers, strict=True):

@@ -128,6 +128,10 @@ class Segment:
 
     """
 
+    # the DG0 cell fields and the expressions evaluating them, built on first use
+    _fields: dict[str, Any]
+    _field_exprs: list[tuple[str, Any, np.ndarray]]
+
     def __init__(self, config: ModelConfig | None = None, segment: str = "L4-S1",
                  stage: str = "intact", comm: MPI.Comm = MPI.COMM_WORLD,
                  refine: int | None = None) -> None:

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 
@@ -167,6 +167,11 @@ class MomentControl:
     def keep(self, rec: IncrementRecord, moment: float) -> None:
         """Report the converged increment ``rec`` as a state at ``moment`` (N*m)."""
         keep_state(self.seg, self.states, self.direction, rec, moment, self.callback)
+
+    @overload
+    def last_moment(self, default: float) -> float: ...
+    @overload
+    def last_moment(self, default: None) -> float | None: ...
 
     def last_moment(self, default: float | None) -> float | None:
         """The moment of the last state kept, else of the mark resumed from, else ``default``."""

@@ -32,7 +32,8 @@ def swell(seg: Segment, dT: float | None = None,
     swelling = seg.formulation.swelling
 
     def apply(lam: float) -> None:
-        swelling.value = lam * dT
+        # dolfinx annotates the Constant.value setter with an array; it takes a scalar
+        swelling.value = lam * dT  # type: ignore[assignment]
 
     states = ramp(seg, "swelling", apply, [1.0], dT, callback,
                   initial_increment=seg.config.swelling.increment)

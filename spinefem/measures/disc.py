@@ -190,8 +190,8 @@ class DiscMeasures:
             o = (np.asarray(fr.origin, dtype=float) - origin) @ Q
             axes = np.asarray(seg.level_rotation[lv], dtype=float)
             planes = []
-            for surf in (Surface.INTERFACE_CRANIAL, Surface.INTERFACE_CAUDAL):
-                facets = facet_tags.find(tag(lv, surf))
+            for side in (Surface.INTERFACE_CRANIAL, Surface.INTERFACE_CAUDAL):
+                facets = facet_tags.find(tag(lv, side))
                 nodes = np.unique(dolfinx.mesh.entities_to_geometry(mesh, fdim, facets))
                 local = (x[nodes] - o) @ axes
                 pts = np.concatenate(self.comm.allgather(local))
@@ -218,7 +218,7 @@ class DiscMeasures:
             facets = facet_tags.find(tag(lv, Surface.OUTER_ANNULUS))
             region_of_facet = np.array([member_code(int(cell_value[f2c.links(f)[0]]))
                                         for f in facets], dtype=np.int64)
-            pairs = []
+            pairs: list[tuple[int, int]] = []
             for region in np.unique(region_of_facet):
                 # remote=False: only this rank's facets (no exchange; the union is taken below)
                 dofs = dolfinx.fem.locate_dofs_topological(
@@ -344,7 +344,7 @@ class DiscMeasures:
         tree = dolfinx.geometry.bb_tree(mesh, 3, entities=np.arange(n_owned, dtype=np.int32))
         original = mesh.topology.original_cell_index
         self._path: dict[str, list[list[tuple[int, int]]]] = {}
-        self._path_cells: dict[str, np.ndarray] = {}
+        self._path_cells: dict[str, list[list[int]]] = {}
         for lv, geo in self.levels.items():
             xs = self.path_x_mm(lv)
             zc = geo.plane_z(geo.cranial, xs, 0.0 * xs)
@@ -362,7 +362,7 @@ class DiscMeasures:
             missing = [i for i, m in enumerate(merged) if not m]
             if missing:
                 raise RuntimeError(f"{lv}: {len(missing)} stress path point(s) outside the mesh")
-            self._path_cells[lv] = merged  # type: ignore[assignment]
+            self._path_cells[lv] = merged
 
     def _axes_now(self, lv: str) -> np.ndarray:
         """Level axes (columns, test frame) turned with the disc frame at mid-height."""
