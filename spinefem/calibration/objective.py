@@ -18,7 +18,7 @@ by :func:`extrapolated_rotation_at`.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -71,7 +71,9 @@ def objective(results: Sequence[dict[str, Any]], data: StageData, pressure_weigh
     """
     if norm not in NORMS:
         raise InputError(f"--objective {norm!r} is not one of {', '.join(NORMS)}")
-    combine = np.mean if norm == "mean" else np.max
+    combine: Callable[[list[float]], Any] = np.mean
+    if norm != "mean":
+        combine = np.max
     by_case = {r["case"]: r for r in results}
     rows: list[dict[str, Any]] = []
     rom_sq, p_sq = [], []
@@ -88,8 +90,8 @@ def objective(results: Sequence[dict[str, Any]], data: StageData, pressure_weigh
     for t in data.pressures:
         res = by_case["pressure"]
         key = "compression_idp_MPa" if t.case == PRESSURE_CASES[0] else "unloaded_idp_MPa"
-        model = res.get(key)
-        model = float("nan") if model is None else float(model)
+        value = res.get(key)
+        model = float("nan") if value is None else float(value)
         model += offsets[len(rows)] if offsets is not None else 0.0
         r = (model - t.value_MPa) / t.value_MPa if math.isfinite(model) else 10.0
         p_sq.append(min(r * r, 100.0))

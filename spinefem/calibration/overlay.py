@@ -16,6 +16,7 @@ import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from spinefem.errors import InputError
 from spinefem.names import STAGES
 
 from .parameters import config_values
@@ -151,6 +152,9 @@ def install(target: bool | str | Path, values: dict[str, float], texts: dict[str
 
     from spinefem.config import CALIBRATED
 
+    if target is False:
+        raise InputError("calibration install: target False names no file; give True (the "
+                         "package defaults) or a path")
     path = (Path(str(resources.files("spinefem") / "data" / CALIBRATED)) if target is True
             else Path(target))
     if MPI.COMM_WORLD.rank == 0:

@@ -320,7 +320,7 @@ def lifting_table(results: Sequence[Result]) -> str:
             idp = (s.get("idp_MPa") or {}).get(level)
             by_sector = {k: v.get("fibre_stretch") for k, v in sectors.get(level, {}).items()
                          if v.get("fibre_stretch") is not None}
-            where = max(by_sector, key=by_sector.get) if by_sector else None
+            where = max(by_sector, key=lambda k: by_sector[k]) if by_sector else None
             peak = f"{by_sector[where]:.3f} ({where})" if where else ""
             rows.append([s["task"].get("name", r.path.name), level, f"{c:.0f}",
                          f"{loads['shear_N']:.0f}", f"{loads['moment_Nm']:.1f}", niosh,

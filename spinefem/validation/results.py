@@ -87,8 +87,8 @@ def read_rom_csv(path: str | Path) -> list[RomCurve]:
     for row in csv.DictReader(lines):
         key = (row["level"], row["direction"], row["stage"])
         c = curves.setdefault(key, RomCurve(*key))
-        c.add(float(row["moment_Nm"]), float(row["rotation_deg"]),
-              tuple(float(row.get(f"coupled_{a}_deg", 0.0) or 0.0) for a in "xyz"))
+        cx, cy, cz = (float(row.get(f"coupled_{a}_deg", 0.0) or 0.0) for a in "xyz")
+        c.add(float(row["moment_Nm"]), float(row["rotation_deg"]), (cx, cy, cz))
     return list(curves.values())
 
 
