@@ -24,6 +24,67 @@ def hex_cube(n: int = 2) -> dolfinx.mesh.Mesh:
     return dolfinx.mesh.create_unit_cube(MPI.COMM_WORLD, n, n, n, dolfinx.mesh.CellType.hexahedron)
 
 
+def _ring_curves(geo, radii, aspect):
+    """The ring points (four per radius), their arcs and the radial lines between rings."""
+    centre = geo.addPoint(0, 0, 0)
+    angles = [0.5 * math.pi * k for k in range(4)]
+    pts = [[geo.addPoint(r * math.cos(t), r / aspect * math.sin(t), 0) for t in angles]
+           for r in radii]
+    arcs = []
+    for ring in pts:
+        if aspect == 1.0:
+            arcs.append([geo.addCircleArc(ring[k], centre, ring[(k + 1) % 4])
+                         for k in range(4)])
+        else:
+            arcs.append([geo.addEllipseArc(ring[k], centre, ring[0], ring[(k + 1) % 4])
+                         for k in range(4)])
+    radial = [[geo.addLine(pts[j][k], pts[j + 1][k]) for k in range(4)]
+              for j in range(len(radii) - 1)]
+    return arcs, radial
+
+
+def _ring_layers(geo, arcs, radial):
+    """The four quarter surfaces of each layer between consecutive rings."""
+    layers = []
+    for j in range(len(radial)):
+        surfs = []
+        for k in range(4):
+            loop = geo.addCurveLoop([arcs[j][k], radial[j][(k + 1) % 4],
+                                     -arcs[j + 1][k], -radial[j][k]])
+            surfs.append(geo.addPlaneSurface([loop]))
+        layers.append(surfs)
+    return layers
+
+
+def _ring_transfinite(geo, arcs, radial, layers, n_circ, n_rad):
+    """Structured quadrilaterals: n_circ divisions per quarter arc, n_rad per radial line."""
+    for ring in arcs:
+        for c in ring:
+            geo.mesh.setTransfiniteCurve(c, n_circ + 1)
+    for lines in radial:
+        for c in lines:
+            geo.mesh.setTransfiniteCurve(c, n_rad + 1)
+    for surfs in layers:
+        for s in surfs:
+            geo.mesh.setTransfiniteSurface(s)
+            geo.mesh.setRecombine(2, s)
+
+
+def _ring_extrude(geo, layers, height, n_z):
+    """Extrude every layer by ``height``: volumes per layer, lateral faces per ring surface."""
+    ring_faces = {j: [] for j in range(len(layers) + 1)}
+    volumes = {j: [] for j in range(len(layers))}
+    for j, surfs in enumerate(layers):
+        for s in surfs:
+            out = geo.extrude([(2, s)], 0, 0, height, numElements=[n_z], recombine=True)
+            volumes[j].append(out[1][1])
+            # lateral faces follow the loop: inner arc, radial, outer arc, radial
+            if j == 0:
+                ring_faces[0].append(out[2][1])
+            ring_faces[j + 1].append(out[4][1])
+    return volumes, ring_faces
+
+
 def ring_mesh(radii, height=6.0, n_circ=8, n_rad=4, n_z=2, aspect=1.0):
     """Hexahedral concentric elliptic rings between semi-axes (r, r/aspect), r in ``radii``.
 
@@ -36,48 +97,10 @@ def ring_mesh(radii, height=6.0, n_circ=8, n_rad=4, n_z=2, aspect=1.0):
     if comm.rank == 0:
         gmsh.model.add("ring")
         geo = gmsh.model.geo
-        centre = geo.addPoint(0, 0, 0)
-        angles = [0.5 * math.pi * k for k in range(4)]
-        pts = [[geo.addPoint(r * math.cos(t), r / aspect * math.sin(t), 0) for t in angles]
-               for r in radii]
-        arcs = []
-        for ring in pts:
-            if aspect == 1.0:
-                arcs.append([geo.addCircleArc(ring[k], centre, ring[(k + 1) % 4])
-                             for k in range(4)])
-            else:
-                arcs.append([geo.addEllipseArc(ring[k], centre, ring[0], ring[(k + 1) % 4])
-                             for k in range(4)])
-        radial = [[geo.addLine(pts[j][k], pts[j + 1][k]) for k in range(4)]
-                  for j in range(len(radii) - 1)]
-        layers = []
-        for j in range(len(radii) - 1):
-            surfs = []
-            for k in range(4):
-                loop = geo.addCurveLoop([arcs[j][k], radial[j][(k + 1) % 4],
-                                         -arcs[j + 1][k], -radial[j][k]])
-                surfs.append(geo.addPlaneSurface([loop]))
-            layers.append(surfs)
-        for ring in arcs:
-            for c in ring:
-                geo.mesh.setTransfiniteCurve(c, n_circ + 1)
-        for lines in radial:
-            for c in lines:
-                geo.mesh.setTransfiniteCurve(c, n_rad + 1)
-        for surfs in layers:
-            for s in surfs:
-                geo.mesh.setTransfiniteSurface(s)
-                geo.mesh.setRecombine(2, s)
-        ring_faces = {j: [] for j in range(len(radii))}
-        volumes = {j: [] for j in range(len(radii) - 1)}
-        for j, surfs in enumerate(layers):
-            for s in surfs:
-                out = geo.extrude([(2, s)], 0, 0, height, numElements=[n_z], recombine=True)
-                volumes[j].append(out[1][1])
-                # lateral faces follow the loop: inner arc, radial, outer arc, radial
-                if j == 0:
-                    ring_faces[0].append(out[2][1])
-                ring_faces[j + 1].append(out[4][1])
+        arcs, radial = _ring_curves(geo, radii, aspect)
+        layers = _ring_layers(geo, arcs, radial)
+        _ring_transfinite(geo, arcs, radial, layers, n_circ, n_rad)
+        volumes, ring_faces = _ring_extrude(geo, layers, height, n_z)
         geo.synchronize()
         for j, vols in volumes.items():
             gmsh.model.addPhysicalGroup(3, vols, j + 1)
