@@ -289,7 +289,7 @@ def bench_b2(config: Any, comm: MPI.Comm = MPI.COMM_WORLD, refine: int | None = 
     from dolfinx.common import timing
 
     solves = comm.allreduce(timing(_NEWTON)[0] - solves0 if root else 0)
-    dofs = results[0].dofs if results else 0
+    dofs = (results[0].dofs or 0) if results else 0
     rec = probe.end(comm, case="B2", dofs=dofs, increments=increments, iterations=iterations,
                     segment_phases=phases, world=comm,
                     group_size=seg.comm.size if seg is not None else None,
