@@ -1,6 +1,6 @@
 """Time the JIT compilation of the full segment's forms, cold (empty cache) and cached.
 
-    python -m spinefem.forms.benchmark [--element Q1P0|P2P1]
+    python benchmarks/compile_forms.py [--element Q1P0|P2P1]
 
 The full set is what the segment model compiles: the total potential, residual and tangent of
 two discs (L4-L5 and L5-S1, each with eight annulus regions, the nucleus and two bony
@@ -89,8 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="spinefem-jit-") as cache:
         results = {}
         for label in ("cold", "cached"):
-            run = subprocess.run([sys.executable, "-m", "spinefem.forms.benchmark", "--once",
-                                  cache, "--element", args.element],
+            run = subprocess.run([sys.executable, __file__, "--once", cache,
+                                  "--element", args.element],
                                  capture_output=True, text=True, check=True)
             results[label] = json.loads(run.stdout.strip().splitlines()[-1])
     targets = {"cold": 30.0, "cached": 2.0}  # the speed targets, seconds
