@@ -37,8 +37,7 @@ from spinefem.study.store import CaseStore
 
 log = logging.getLogger(__name__)
 
-__all__ = ["LiftingStudy", "PostureRecord", "RunRecord", "plot_posture", "plot_sectors",
-           "run_task"]
+__all__ = ["LiftingStudy", "PostureRecord", "RunRecord", "run_task"]
 
 #: the name of the run record in DIR/cases
 RUN_RECORD = "lifting"

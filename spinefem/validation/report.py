@@ -31,8 +31,7 @@ from spinefem.validation.results import (
 
 log = logging.getLogger(__name__)
 
-__all__ = ["AcceptanceRow", "ReportContent", "Result", "acceptance_rows", "build_report",
-           "find_results", "lifting_table", "read_rom_csv", "run_missing", "write_report"]
+__all__ = ["ReportContent", "build_report", "lifting_table", "run_missing", "write_report"]
 
 
 # ------------------------------------------------------------------------------------------------

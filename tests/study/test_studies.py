@@ -24,7 +24,8 @@ import spinefem  # noqa: F401  (orders the FEniCSx stack)
 from spinefem.cli import main
 from spinefem.commands.ligaments import ligament_curves
 from spinefem.config import load_config
-from spinefem.validation.report import Result, acceptance_rows, read_rom_csv
+from spinefem.validation.acceptance import acceptance_rows
+from spinefem.validation.results import Result, read_rom_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 COARSE_TOML = ROOT / "tests" / "data" / "coarse.toml"
@@ -292,7 +293,8 @@ def test_report_has_a_lifting_section(tmp_path):
     """A `spinefem lifting` result is recognised and tabulated (load model only: fast)."""
     from spinefem.occupational.task import Task
     from spinefem.study.lifting import run_task
-    from spinefem.validation.report import ReportContent, find_results, write_report
+    from spinefem.validation.report import ReportContent, write_report
+    from spinefem.validation.results import find_results
 
     run_task(Task.canonical("squat_50kg"), tmp_path / "runs" / "squat", fe=False, force=True)
     results = find_results([tmp_path / "runs"])
