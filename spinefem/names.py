@@ -17,9 +17,27 @@ axial_rotation_left      +z         +1
 axial_rotation_right     +z         -1
 =======================  =========  =====
 
-Stages each add one structure to the one before: ``annulus_only`` (annulus and
-endplates, the nucleus a cavity), ``disc`` (+ nucleus), ``ALL``, ``PLL``, ``facets`` (vertebral
-arches with the facet contact springs), ``CL``, ``LF``, ``ISL``, ``SSL``, ``intact`` (+ ITL).
+Stages each add structures to the one before, in the reverse of the resection order of the
+step-wise experiments (Heuer et al. 2007, J Biomech 40:271), so that every stage has its
+experimental condition:
+
+================  =====================================================  ==================
+stage             adds                                                   condition (Heuer)
+================  =====================================================  ==================
+``annulus_only``  annulus and endplates (the nucleus a cavity)           w/oNUC
+``disc``          the nucleus: the disc alone                            w/oALL
+``ALL``           anterior longitudinal ligament                         w/oPLL
+``PLL``           posterior longitudinal ligament                        w/oVA
+``facets``        vertebral arches: facet contact and the ITL            w/oFC
+``CL``            facet capsules                                         w/oFL
+``LF``            ligamentum flavum                                      w/oISL
+``ISL``           interspinous ligament                                  w/oSSL
+``intact``        supraspinous ligament: the intact segment              intact
+================  =====================================================  ==================
+
+The intertransverse ligament (ITL) joins the transverse processes, which are resected with the
+vertebral arches, so it goes with ``facets``. ``SSL`` (the stage that adds the SSL) is another
+name of ``intact``: :func:`parse_stage` accepts it.
 """
 
 from __future__ import annotations
@@ -37,6 +55,8 @@ __all__ = [
     "SECTOR_KEYS",
     "SEGMENTS",
     "STAGES",
+    "STAGE_ALIASES",
+    "STAGE_CONDITIONS",
     "direction_axis",
     "facets_in_stage",
     "ligaments_in_stage",
@@ -52,8 +72,14 @@ __all__ = [
 DIRECTIONS = ("flexion", "extension", "lateral_bending_left", "lateral_bending_right",
               "axial_rotation_left", "axial_rotation_right")
 
-#: The stages of the step-wise protocol, in order (each adds one structure).
-STAGES = ("annulus_only", "disc", "ALL", "PLL", "facets", "CL", "LF", "ISL", "SSL", "intact")
+#: The stages of the step-wise protocol, in order (each adds structures; table above).
+STAGES = ("annulus_only", "disc", "ALL", "PLL", "facets", "CL", "LF", "ISL", "intact")
+#: Other names of stages: the stage that adds the SSL is the intact segment.
+STAGE_ALIASES = {"SSL": "intact"}
+#: The step-wise experiments' condition of each stage (Heuer et al. 2007).
+STAGE_CONDITIONS = {"annulus_only": "w/oNUC", "disc": "w/oALL", "ALL": "w/oPLL",
+                    "PLL": "w/oVA", "facets": "w/oFC", "CL": "w/oFL", "LF": "w/oISL",
+                    "ISL": "w/oSSL", "intact": "intact"}
 
 _AXES = {
     "flexion": (1, +1.0), "extension": (1, -1.0),
@@ -71,12 +97,13 @@ SEGMENTS = {
     "L4-S1": (("L4-L5", "L5-S1"), "S1", "L4"),
 }
 
-#: The structure each stage adds (ligament names as in the ligament tables).
-_ADDED = {"annulus_only": "annulus", "disc": "nucleus", "ALL": "ALL", "PLL": "PLL",
-          "facets": "facets", "CL": "CL", "LF": "LF", "ISL": "ISL", "SSL": "SSL",
-          "intact": "ITL"}
+#: The structures each stage adds (ligament names as in the ligament tables).
+_ADDED = {"annulus_only": ("annulus",), "disc": ("nucleus",), "ALL": ("ALL",),
+          "PLL": ("PLL",), "facets": ("facets", "ITL"), "CL": ("CL",), "LF": ("LF",),
+          "ISL": ("ISL",), "intact": ("SSL",)}
 #: The ligaments, in the order the stages add them.
-LIGAMENTS = tuple(part for part in _ADDED.values() if part not in ("annulus", "nucleus", "facets"))
+LIGAMENTS = tuple(part for parts in _ADDED.values() for part in parts
+                  if part not in ("annulus", "nucleus", "facets"))
 
 
 def direction_axis(direction: str) -> np.ndarray:
@@ -107,7 +134,8 @@ def parse_directions(names: list[str] | tuple[str, ...] | str) -> list[str]:
 
 
 def parse_stage(stage: str) -> str:
-    """Validate a stage name."""
+    """Validate a stage name; returns the stage (an alias of :data:`STAGE_ALIASES` resolved)."""
+    stage = STAGE_ALIASES.get(stage, stage)
     if stage not in STAGES:
         raise InputError(f"stage {stage!r} is not one of {', '.join(STAGES)}")
     return stage
@@ -138,7 +166,7 @@ def segment_levels(segment: str) -> tuple[tuple[str, ...], str, str]:
 
 def _present(stage: str) -> set[str]:
     order = list(STAGES)
-    return {_ADDED[s] for s in order[: order.index(parse_stage(stage)) + 1]}
+    return {part for s in order[: order.index(parse_stage(stage)) + 1] for part in _ADDED[s]}
 
 
 def nucleus_in_stage(stage: str) -> bool:

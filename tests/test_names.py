@@ -30,8 +30,17 @@ def test_stages_are_cumulative():
     assert ligaments_in_stage("disc") == ()
     assert ligaments_in_stage("PLL") == ("ALL", "PLL")
     assert not facets_in_stage("PLL") and facets_in_stage("facets")
-    assert ligaments_in_stage("intact") == ("ALL", "PLL", "CL", "LF", "ISL", "SSL", "ITL")
-    assert "ITL" not in ligaments_in_stage("SSL")
+    assert ligaments_in_stage("facets") == ("ALL", "PLL", "ITL")  # ITL with the arches
+    assert ligaments_in_stage("ISL") == ("ALL", "PLL", "ITL", "CL", "LF", "ISL")
+    assert ligaments_in_stage("intact") == ("ALL", "PLL", "ITL", "CL", "LF", "ISL", "SSL")
+
+
+def test_ssl_is_another_name_of_intact():
+    from spinefem.names import STAGES, parse_stage
+
+    assert "SSL" not in STAGES
+    assert parse_stage("SSL") == "intact"
+    assert ligaments_in_stage("SSL") == ligaments_in_stage("intact")
 
 
 def test_ramp_lands_on_recorded_moments():

@@ -7,9 +7,10 @@ Each stage of :data:`spinefem.names.STAGES` varies only the structure it adds:
   (``annulus.k_<sector>``, multiplying a1 and a2 of that sector) and scales of the matrix
   coefficients (``annulus.c1_scale``, ``annulus.c3_scale``);
 - ``disc``: the swelling ``swelling.dT``;
-- ``ALL``, ``PLL``, ``CL``, ``LF``, ``ISL``, ``SSL``, ``intact`` (ITL): ``ligaments.scale_<NAME>``
+- ``ALL``, ``PLL``, ``CL``, ``LF``, ``ISL``, ``intact`` (SSL): ``ligaments.scale_<NAME>``
   (and for CL the slack of its fibres, ``ligaments.reference_strain_scale_CL``);
-- ``facets``: the five spring stiffnesses ``facets.l4_l5.<label>`` (N/mm), optionally the gap
+- ``facets``: the intertransverse ligament's ``ligaments.scale_ITL`` (it goes with the vertebral
+  arches) and the five spring stiffnesses ``facets.l4_l5.<label>`` (N/mm), optionally the gap
   of each spring (``facets.l4_l5.gap_offset_<label>``, mm from the anatomy's facet gap: with
   one gap for all five, the spring at the posterolateral edge always closes first in axial
   rotation and the others never touch).
@@ -35,9 +36,10 @@ __all__ = ["FACET_LABELS", "LIGAMENT_OF_STAGE", "Parameter", "config_set", "conf
            "config_with", "get_key", "set_key", "stage_parameters"]
 
 FACET_LABELS = FACET_SPRING_LABELS
-#: The ligament each ligament stage adds (``intact`` adds the intertransverse ligament).
-LIGAMENT_OF_STAGE = {"ALL": "ALL", "PLL": "PLL", "CL": "CL", "LF": "LF", "ISL": "ISL",
-                     "SSL": "SSL", "intact": "ITL"}
+#: The ligament each stage adds (``facets`` adds the intertransverse ligament with the arches,
+#: ``intact`` the supraspinous ligament).
+LIGAMENT_OF_STAGE = {"ALL": "ALL", "PLL": "PLL", "facets": "ITL", "CL": "CL", "LF": "LF",
+                     "ISL": "ISL", "intact": "SSL"}
 
 
 @dataclass(frozen=True)
@@ -117,10 +119,10 @@ def stage_parameters(stage: str, sector_factors: bool = False,
     if stage == "disc":
         return [Parameter("swelling.dT", stage, ("swelling.dT",), 0.0, 0.5, unit="degC",
                           log=False)]
-    if stage == "facets":
-        return _facet_parameters(stage, facet_gaps)
     name = LIGAMENT_OF_STAGE[stage]
     out = [Parameter(f"ligaments.scale_{name}", stage, (f"ligaments.scale_{name}",), 0.05, 20.0)]
+    if stage == "facets":
+        out += _facet_parameters(stage, facet_gaps)
     if name == "CL":
         # the slack of the capsule fibres, a factor on the data set's (see LigamentOptions)
         out.append(Parameter("ligaments.reference_strain_scale_CL", stage,

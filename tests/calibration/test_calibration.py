@@ -88,8 +88,9 @@ def test_each_stage_varies_only_its_structure():
     names = {s: [p.name for p in cal.stage_parameters(s)] for s in STAGES}
     assert names["annulus_only"] == ["annulus.a1_scale", "annulus.a2_scale"]
     assert names["disc"] == ["swelling.dT"]
-    assert names["facets"] == [f"facets.l4_l5.{k}" for k in cal.FACET_LABELS]
-    assert names["intact"] == ["ligaments.scale_ITL"]
+    assert names["facets"] == ["ligaments.scale_ITL",
+                               *(f"facets.l4_l5.{k}" for k in cal.FACET_LABELS)]
+    assert names["intact"] == ["ligaments.scale_SSL"]
     assert names["CL"] == ["ligaments.scale_CL", "ligaments.reference_strain_scale_CL"]
     assert names["ALL"] == ["ligaments.scale_ALL"]
     # L5-S1 facet springs are never calibration parameters

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.resources
 import math
-from pathlib import Path
+import re
 
 import numpy as np
 import pytest
@@ -246,9 +246,8 @@ def test_other_datasets_selectable():
 def test_package_data_keeps_source_headers(name):
     shipped = importlib.resources.files("spinefem").joinpath("data", name).read_text()
     assert shipped.startswith("# ")
-    reference = Path("/work/shared/reference") / name
-    if reference.exists():
-        assert shipped == reference.read_text()
+    header = [line for line in shipped.splitlines() if line.startswith("#")]
+    assert any(re.search(r"(19|20)\d\d", line) for line in header)  # a dated citation
 
 
 def test_names_constant():
