@@ -48,7 +48,9 @@ from spinefem.errors import InputError
 from spinefem.geometry.tags import LEVELS, SECTOR_KEYS, SECTORS
 
 __all__ = [
+    "CALIBRATION_STAGES",
     "DIRECTIONS",
+    "L5S1_STAGE",
     "LEVELS",
     "RECORD_MOMENTS_NM",
     "SECTORS",
@@ -76,6 +78,10 @@ DIRECTIONS = ("flexion", "extension", "lateral_bending_left", "lateral_bending_r
 STAGES = ("annulus_only", "disc", "ALL", "PLL", "facets", "CL", "LF", "ISL", "intact")
 #: Other names of stages: the stage that adds the SSL is the intact segment.
 STAGE_ALIASES = {"SSL": "intact"}
+#: The calibration's stage of the L5-S1 facet springs (fitted in the intact L4-S1 segment after
+#: the L4-L5 stages), and the stages of a calibration in order.
+L5S1_STAGE = "L5-S1"
+CALIBRATION_STAGES = (*STAGES, L5S1_STAGE)
 #: The step-wise experiments' condition of each stage (Heuer et al. 2007).
 STAGE_CONDITIONS = {"annulus_only": "w/oNUC", "disc": "w/oALL", "ALL": "w/oPLL",
                     "PLL": "w/oVA", "facets": "w/oFC", "CL": "w/oFL", "LF": "w/oISL",

@@ -41,12 +41,12 @@ from spinefem.mechanics.symmetry import mirror_direction
 from spinefem.names import DIRECTIONS
 from spinefem.validation.acceptance import LEVEL
 
-from .data import PRESSURE_CASES, StageData
+from .data import PRESSURE_CASES, StageData, parse_rom_case, rom_case
 
 log = logging.getLogger(__name__)
 
-__all__ = ["RIGHT_SIDE", "ModelCache", "cases_of", "computed_direction", "evaluate_cases",
-           "updated_in_place"]
+__all__ = ["RIGHT_SIDE", "ModelCache", "cases_of", "computed_case", "computed_direction",
+           "evaluate_cases", "updated_in_place"]
 
 #: The directions that ``one_side`` takes from their mirror image.
 RIGHT_SIDE = tuple(d for d in DIRECTIONS if d.endswith("_right"))
@@ -66,14 +66,21 @@ def computed_direction(direction: str, one_side: bool) -> str:
     return mirror_direction(direction) if one_side and direction in RIGHT_SIDE else direction
 
 
-def cases_of(data: StageData, one_side: bool = False) -> list[tuple[str, str]]:
-    """The independent cases of one evaluation: each ROM direction, then the pressures.
+def computed_case(case: str, one_side: bool) -> str:
+    """The ROM case whose curve stands for ``case`` (:func:`computed_direction`, same preload)."""
+    direction, preload = parse_rom_case(case)
+    return rom_case(computed_direction(direction, one_side), preload)
 
-    ``one_side``: the right side of lateral bending and axial rotation is taken from the left
-    (the model is left-right symmetric).
+
+def cases_of(data: StageData, one_side: bool = False) -> list[tuple[str, str]]:
+    """The independent cases of one evaluation: each ROM case, then the pressures.
+
+    A ROM case is a direction, with a follower preload where the data has one
+    (:func:`.data.rom_case`). ``one_side``: the right side of lateral bending and axial
+    rotation is taken from the left (the model is left-right symmetric).
     """
-    cases = [("rom", d) for d in dict.fromkeys(computed_direction(d, one_side)
-                                               for d in data.directions)]
+    cases = [("rom", c) for c in dict.fromkeys(computed_case(c, one_side)
+                                               for c in data.rom_cases())]
     if data.pressures:
         cases.append(("pressure", ""))
     return cases
@@ -113,11 +120,12 @@ class ModelCache:
             return False
         return all(updated_in_place(k) for k, v in values.items() if v != self._values[k])
 
-    def segment(self, config: Any, stage: str, comm: Any) -> Any:
-        """The L4-L5 segment of ``stage`` for ``config`` on ``comm``, not yet swollen."""
+    def segment(self, config: Any, stage: str, comm: Any, segment: str = LEVEL) -> Any:
+        """The ``segment`` at ``stage`` for ``config`` on ``comm``, not yet swollen."""
         from spinefem.segment import Segment
 
         values = _flat(config)
+        stage = f"{segment}:{stage}"
         if self._keeps(values, stage):
             seg = self._segment
             old = seg.config.materials.annulus
@@ -130,7 +138,7 @@ class ModelCache:
             self.updates += 1
         else:
             self.clear()
-            seg = Segment(config, segment=LEVEL, stage=stage, comm=comm)
+            seg = Segment(config, segment=segment, stage=stage.partition(":")[2], comm=comm)
             self._reference = seg.checkpoint()
             self.builds += 1
         self._segment, self._stage, self._values = seg, stage, values
@@ -144,20 +152,22 @@ class ModelCache:
             gc.collect()
 
 
-def _neutral_segment(config: Any, stage: str, comm: Any, cache: dict[str, Any],
+def _neutral_segment(config: Any, data: StageData, comm: Any, cache: dict[str, Any],
                      models: ModelCache | None = None) -> Any:
     """The swollen segment of ``cache`` (made and swollen on first use), at its neutral state.
 
-    The segment comes from ``models`` (kept or built) or, without, is built.
+    The segment (``data.segment`` at ``data.model_stage``) comes from ``models`` (kept or
+    built) or, without, is built.
     """
     from spinefem.segment import Segment
 
     if "segment" not in cache:
-        seg = (models.segment(config, stage, comm) if models is not None
-               else Segment(config, segment=LEVEL, stage=stage, comm=comm))
+        seg = (models.segment(config, data.model_stage, comm, data.segment)
+               if models is not None
+               else Segment(config, segment=data.segment, stage=data.model_stage, comm=comm))
         cache["segment"] = seg
         swell = seg.swell()
-        cache["unloaded"] = swell[-1].idp_MPa.get(LEVEL) if swell else None
+        cache["unloaded"] = swell[-1].idp_MPa.get(data.level) if swell else None
         cache["neutral"] = seg.checkpoint()
     seg = cache["segment"]
     seg.restore(cache["neutral"])
@@ -166,54 +176,69 @@ def _neutral_segment(config: Any, stage: str, comm: Any, cache: dict[str, Any],
     return seg
 
 
-def _rom_case(seg: Any, direction: str, data: StageData, increments: int,
+def _rom_case(seg: Any, case: str, data: StageData, increments: int,
               out: dict[str, Any]) -> None:
-    """Rotation control in ``direction`` until the largest target moment (curve into ``out``)."""
-    from spinefem.names import primary_index
+    """Rotation control of ROM ``case`` until its largest target moment (curve into ``out``).
 
+    A preload is applied first as a follower compression and held. The curve: moment (N*m),
+    rotation of ``data.level`` (deg) and its nucleus pressure (MPa; None without a nucleus) at
+    each converged increment. The rotation limit is the level's largest target rotation times
+    the number of levels of the segment, with a margin.
+    """
+    from spinefem.names import primary_index, segment_levels
+
+    direction, preload = parse_rom_case(case)
     index, sign = primary_index(direction)
-    pts = [p for p in data.rom if p.direction == direction]
-    peak_m = max(p.moment_Nm for p in pts)
+    pts = [p for i, p in enumerate(data.rom)
+           if rom_case(p.direction, data.preload_of(i)) == case]
+    peak_m = max([p.moment_Nm for p in pts]
+                 + [p.moment_Nm for p in data.moment_pressures if preload == 0.0
+                    and p.direction == direction])
     moments: list[float] = []
     rotations: list[float] = []
+    pressures: list[float | None] = []
 
     def progress(state) -> None:
         moments.append(sign * state.applied_moment_Nm[index])
-        rotations.append(sign * state.level_rotation_deg[LEVEL][index])
+        rotations.append(sign * state.level_rotation_deg[data.level][index])
+        pressures.append(state.idp_MPa.get(data.level))
         if moments[-1] >= peak_m:
             raise _Reached
 
-    out.update(moment_Nm=moments, rotation_deg=rotations)
+    out.update(moment_Nm=moments, rotation_deg=rotations, idp_MPa=pressures)
+    levels = len(segment_levels(data.segment)[0])
+    limit = min(45.0, levels * _max_rotation(pts)) if pts else 20.0
+    if preload > 0.0:
+        seg.compression(preload, follower=True)
     try:
-        seg.rotation(direction, _max_rotation(pts),
-                     marks=[i / increments for i in range(1, increments)],
+        seg.rotation(direction, limit, marks=[i / increments for i in range(1, increments)],
                      callback=progress)
     except _Reached:
         pass
 
 
-def _run_case(case: tuple[str, str], config: Any, stage: str, data: StageData,
-              increments: int, comm: Any, cache: dict[str, Any],
-              models: ModelCache | None = None) -> dict[str, Any]:
-    """One case on ``comm``: ("rom", direction) or ("pressure", "").
+def _run_case(case: tuple[str, str], config: Any, data: StageData, increments: int,
+              comm: Any, cache: dict[str, Any], models: ModelCache | None = None
+              ) -> dict[str, Any]:
+    """One case on ``comm``: ("rom", ROM case) or ("pressure", "").
 
     The model is built and swollen once per rank group and evaluation (``cache``); each case
     starts from the swollen neutral state.
     """
     start = time.perf_counter()
-    kind, direction = case
-    out: dict[str, Any] = {"case": f"{kind}:{direction}" if direction else kind,
+    kind, name = case
+    out: dict[str, Any] = {"case": f"{kind}:{name}" if name else kind,
                            "ok": True, "message": ""}
     try:
-        seg = _neutral_segment(config, stage, comm, cache, models)
+        seg = _neutral_segment(config, data, comm, cache, models)
         out["dofs"] = seg.dofs
         out["unloaded_idp_MPa"] = cache["unloaded"]
         its0 = seg.solver.total_iterations
         if kind == "rom":
-            _rom_case(seg, direction, data, increments, out)
+            _rom_case(seg, name, data, increments, out)
         elif any(p.case == PRESSURE_CASES[0] for p in data.pressures):
             states = seg.compression(2000.0, follower=True)
-            out["compression_idp_MPa"] = states[-1].idp_MPa.get(LEVEL)
+            out["compression_idp_MPa"] = states[-1].idp_MPa.get(data.level)
         out["newton_iterations"] = seg.solver.total_iterations - its0
     except ConvergenceError as exc:
         out.update(ok=False, message=str(exc).splitlines()[0])
@@ -247,7 +272,7 @@ def evaluate_cases(config: Any, stage: str, data: StageData, increments: int = 1
     def work(case, sub):
         cache = caches.setdefault(id(sub), {})
         t0 = time.time()
-        res = _run_case(case, config, stage, data, increments, sub, cache, models)
+        res = _run_case(case, config, data, increments, sub, cache, models)
         res.update(world_rank=world, group_size=sub.size, started=t0, finished=time.time())
         if case == mine[-1]:
             cache.clear()

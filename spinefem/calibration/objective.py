@@ -1,16 +1,22 @@
-"""The objective of a calibration stage, from the relative errors of the model values.
+"""The objective of a calibration stage, from the model's misses in units of their tolerance.
 
-From the residuals r_i (relative errors)::
+Each residual is the model's miss divided by the tolerance of the acceptance line it is judged
+by (:mod:`spinefem.validation.acceptance`), so that |r| <= 1 is a met target and ROM points and
+pressures weigh alike::
 
-    f = (1/N_rom) sum_i ((phi_model(M_i) - phi_i) / phi_i)^2
-        + w_p (1/N_p) sum_j ((p_model,j - p_j) / p_j)^2
+    r_rom = (phi_model(M) - phi) / max(0.5 deg, 0.25 phi)
+    r_p   = (p_model - p) / max(0.05 MPa, 0.30 p)
 
-(``norm="max"``, ``--objective max``: the largest squared error of each sum instead of the
-mean, so that the worst point is what the fit lowers) over every ROM point of the stage and,
-where given, the nucleus pressure targets (``compression_2000N_nucleus_pressure``: follower load
-of 2000 N; ``unloaded_lying_prone``: after the swelling pre-step). A model value that is not
-finite counts as a relative error of 10; each squared error is capped at 100.
+    f = (1/N_rom) sum r_rom^2 + w_p (1/N_p) sum r_p^2
 
+(``norm="max"``, ``--objective max``: the largest squared residual of each sum instead of the
+mean, so that the worst point is what the fit lowers) over every ROM point of the stage and the
+nucleus pressure targets: under flexion moments (read along the flexion ramp), under a 2000 N
+follower load (``compression_2000N_nucleus_pressure``) and unloaded after the swelling pre-step
+(``unloaded_lying_prone``). A model value that is not finite counts as a residual of 10; each
+squared residual is capped at 100. The residual table also gives the relative error.
+
+A ROM point with its own tolerance (the L5-S1 data: one standard deviation) is judged by that.
 The model rotation at a target moment is read from the rotation-control curve of its direction
 by :func:`extrapolated_rotation_at`.
 """
@@ -25,10 +31,30 @@ import numpy as np
 
 from spinefem.errors import InputError
 
-from .data import PRESSURE_CASES, StageData
-from .forward import computed_direction
+from .data import PRESSURE_CASES, StageData, rom_case
+from .forward import computed_case
 
-__all__ = ["NORMS", "extrapolated_rotation_at", "objective"]
+__all__ = ["NORMS", "PRESSURE_TOLERANCE", "ROM_TOLERANCE", "extrapolated_rotation_at",
+           "objective", "tolerance_of"]
+
+#: Tolerance of a ROM point: (absolute deg, relative) -> max of the two.
+ROM_TOLERANCE = (0.5, 0.25)
+#: Tolerance of a pressure: (absolute MPa, relative) -> max of the two.
+PRESSURE_TOLERANCE = (0.05, 0.30)
+
+
+def tolerance_of(value: float, tolerance: tuple[float, float]) -> float:
+    """max(absolute, relative |value|) of a ``tolerance`` pair."""
+    return max(tolerance[0], tolerance[1] * abs(value))
+
+
+def _residual(model: float, experiment: float, tolerance: tuple[float, float]
+              ) -> tuple[float, float]:
+    """(residual in tolerances, relative error) of a model value; 10 where not finite."""
+    if not math.isfinite(model):
+        return 10.0, float("nan")
+    rel = (model - experiment) / experiment if experiment else float("nan")
+    return (model - experiment) / tolerance_of(experiment, tolerance), rel
 
 #: How the squared relative errors of a stage are combined: their mean (least squares), or their
 #: maximum (minimax: the worst point, as acceptance tests such as "every direction within 20 %"
@@ -37,10 +63,10 @@ NORMS = ("mean", "max")
 
 
 def extrapolated_rotation_at(moments: Sequence[float], rotations: Sequence[float],
-                             m: float) -> float:
+                             m: float, start: float = 0.0) -> float:
     """Rotation at moment ``m``: interpolated, linearly extrapolated beyond the last point.
 
-    The curve starts at (0, 0) and keeps only the points where the moment rises above every
+    The curve starts at (0, ``start``) and keeps only the points where the moment rises above every
     earlier one. Beyond the last point the rotation is extrapolated along the last two points:
     a rotation-control run stops at the first increment past the largest target moment and may
     end short of it, where the objective still needs a value. This is what sets it apart from
@@ -48,7 +74,7 @@ def extrapolated_rotation_at(moments: Sequence[float], rotations: Sequence[float
     by magnitude, sorted, all points kept, NaN outside the curve).
     """
     mm = np.concatenate([[0.0], np.asarray(moments, float)])
-    rr = np.concatenate([[0.0], np.asarray(rotations, float)])
+    rr = np.concatenate([[start], np.asarray(rotations, float)])
     # keep the monotone part of the curve
     keep = np.concatenate([[True], np.diff(np.maximum.accumulate(mm)) > 0])
     mm, rr = mm[keep], rr[keep]
@@ -77,27 +103,42 @@ def objective(results: Sequence[dict[str, Any]], data: StageData, pressure_weigh
     by_case = {r["case"]: r for r in results}
     rows: list[dict[str, Any]] = []
     rom_sq, p_sq = [], []
-    for p in data.rom:
-        res = by_case[f"rom:{computed_direction(p.direction, one_side)}"]
+
+    def add(kind: str, direction: str, moment: float | None, exp: float, model: float,
+            tol: tuple[float, float], source: str, **extra: Any) -> float:
+        model += offsets[len(rows)] if offsets is not None else 0.0
+        r, rel = _residual(model, exp, tol)
+        rows.append({"kind": kind, "direction": direction, "moment_Nm": moment,
+                     "experiment": exp, **extra, "model": model, "residual": r,
+                     "relative_error": rel, "source": source})
+        return min(r * r, 100.0)
+
+    for i, p in enumerate(data.rom):
+        case = rom_case(p.direction, data.preload_of(i))
+        res = by_case[f"rom:{computed_case(case, one_side)}"]
         model = extrapolated_rotation_at(res.get("moment_Nm", []), res.get("rotation_deg", []),
                                          p.moment_Nm)
-        model += offsets[len(rows)] if offsets is not None else 0.0
-        r = (model - p.rotation_deg) / p.rotation_deg if math.isfinite(model) else 10.0
-        rom_sq.append(min(r * r, 100.0))
-        rows.append({"kind": "rom", "direction": p.direction, "moment_Nm": p.moment_Nm,
-                     "experiment": p.rotation_deg, "model": model, "relative_error": r,
-                     "source": p.source})
+        tol = (data.rom_tolerance_deg[i], 0.0) if data.rom_tolerance_deg else ROM_TOLERANCE
+        extra = {"preload_N": data.preload_of(i)} if data.preload_of(i) else {}
+        rom_sq.append(add("rom", p.direction, p.moment_Nm, p.rotation_deg, model, tol,
+                          p.source, **extra))
+    for q in data.moment_pressures:
+        res = by_case[f"rom:{computed_case(q.direction, one_side)}"]
+        curve = [(m, v) for m, v in zip(res.get("moment_Nm", []), res.get("idp_MPa", []),
+                                        strict=True) if v is not None]
+        unloaded = res.get("unloaded_idp_MPa")
+        model = (extrapolated_rotation_at([c[0] for c in curve], [c[1] for c in curve],
+                                          q.moment_Nm, start=unloaded or curve[0][1])
+                 if curve else float("nan"))
+        p_sq.append(add("pressure", q.direction, q.moment_Nm, q.value_MPa, model,
+                        PRESSURE_TOLERANCE, q.source))
     for t in data.pressures:
         res = by_case["pressure"]
         key = "compression_idp_MPa" if t.case == PRESSURE_CASES[0] else "unloaded_idp_MPa"
         value = res.get(key)
         model = float("nan") if value is None else float(value)
-        model += offsets[len(rows)] if offsets is not None else 0.0
-        r = (model - t.value_MPa) / t.value_MPa if math.isfinite(model) else 10.0
-        p_sq.append(min(r * r, 100.0))
-        rows.append({"kind": "pressure", "direction": t.case, "moment_Nm": None,
-                     "experiment": t.value_MPa, "sd": t.sd_MPa, "model": model,
-                     "relative_error": r, "source": t.source})
+        p_sq.append(add("pressure", t.case, None, t.value_MPa, model, PRESSURE_TOLERANCE,
+                        t.source, sd=t.sd_MPa))
     f = (float(combine(rom_sq)) if rom_sq else 0.0) + \
         (pressure_weight * float(combine(p_sq)) if p_sq else 0.0)
     return f, rows

@@ -3,7 +3,8 @@
 The seed paper (section 2.4) calibrated L4-L5 in the order opposite to the step-wise reduction
 experiments: the annulus alone first, then the nucleus, each ligament, the facet springs, each
 stage varying only the structure it adds (:mod:`.parameters`), the earlier ones frozen.
-:class:`Calibration` does the same over :data:`spinefem.names.STAGES`.
+:class:`Calibration` does the same over :data:`spinefem.names.STAGES`, then fits the L5-S1
+facet springs in the intact L4-S1 segment (:data:`.data.L5S1_STAGE`).
 
 Stages without data. A stage keeps its parameters at their starting values when no data is given
 for it; with ``carry=True`` (default) those parameters are varied at the next stage that has data,
@@ -40,9 +41,8 @@ from typing import Any
 import numpy as np
 
 from spinefem.errors import InputError
-from spinefem.names import STAGES
 
-from .data import StageData
+from .data import CALIBRATION_STAGES, StageData
 from .forward import ModelCache, cases_of, evaluate_cases
 from .objective import objective
 from .parameters import Parameter, config_with, stage_parameters
@@ -97,7 +97,7 @@ class Calibration:
 
     config: Any
     out: Path
-    stages: Sequence[str] = STAGES
+    stages: Sequence[str] = CALIBRATION_STAGES
     data: dict[str, StageData] = field(default_factory=dict)
     budget: int = 20
     tol: float = 1e-3
@@ -125,13 +125,13 @@ class Calibration:
             raise InputError(f"--budget {self.budget} must be >= 1")
         if not 4 <= self.increments <= 200:
             raise InputError(f"increments {self.increments} is out of range [4, 200]")
-        order = list(STAGES)
+        order = list(CALIBRATION_STAGES)
         if not 0 < self.step <= 0.5:
             raise InputError(f"simplex step {self.step:g} is out of range (0, 0.5]")
-        self.stages = sorted(dict.fromkeys(self.stages), key=order.index)
         for s in self.stages:
-            if s not in STAGES:
-                raise InputError(f"stage {s!r} is not one of {', '.join(STAGES)}")
+            if s not in CALIBRATION_STAGES:
+                raise InputError(f"stage {s!r} is not one of {', '.join(CALIBRATION_STAGES)}")
+        self.stages = sorted(dict.fromkeys(self.stages), key=order.index)
         self.store = EvaluationStore(self.out)
         #: the model kept between evaluations; one for the coarse and the fine configuration,
         #: so that at most one model is alive

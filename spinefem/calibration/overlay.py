@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from spinefem.errors import InputError
-from spinefem.names import STAGES
 
+from .data import CALIBRATION_STAGES
 from .parameters import config_values
 
 if TYPE_CHECKING:
@@ -40,7 +40,8 @@ def provenance_texts(cal: Calibration, mesh: str) -> tuple[dict[str, float], dic
     for r in cal.results:
         if r.objective_best is None:
             continue
-        params = [p for s in STAGES for p in cal.parameters_of(s) if p.name in r.parameters]
+        params = [p for s in CALIBRATION_STAGES for p in cal.parameters_of(s)
+                  if p.name in r.parameters]
         params.sort(key=lambda p: r.parameters.index(p.name))
         by_name = dict(zip(r.parameters, r.best, strict=True))
         for key, v in config_values(start, params, [by_name[p.name] for p in params]).items():

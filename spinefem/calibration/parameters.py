@@ -7,8 +7,11 @@ Each stage of :data:`spinefem.names.STAGES` varies only the structure it adds:
   (``annulus.k_<sector>``, multiplying a1 and a2 of that sector) and scales of the matrix
   coefficients (``annulus.c1_scale``, ``annulus.c3_scale``);
 - ``disc``: the swelling ``swelling.dT``;
-- ``ALL``, ``PLL``, ``CL``, ``LF``, ``ISL``, ``intact`` (SSL): ``ligaments.scale_<NAME>``
-  (and for CL the slack of its fibres, ``ligaments.reference_strain_scale_CL``);
+- ``ALL``, ``PLL``, ``CL``, ``LF``, ``ISL``, ``intact`` (SSL): ``ligaments.scale_<NAME>``, a force
+  factor on the ligament's measured curve bounded so that the curve stays within its Pintar
+  1992 corridor (:func:`spinefem.mechanics.ligaments.laws.corridor_scale_bounds`);
+- ``L5-S1`` (after ``intact``, in the intact L4-S1 segment): the five L5-S1 facet springs
+  ``facets.l5_s1.<label>`` (and with ``facet_gaps`` their gaps), as the seed paper did;
 - ``facets``: the intertransverse ligament's ``ligaments.scale_ITL`` (it goes with the vertebral
   arches) and the five spring stiffnesses ``facets.l4_l5.<label>`` (N/mm), optionally the gap
   of each spring (``facets.l4_l5.gap_offset_<label>``, mm from the anatomy's facet gap: with
@@ -30,7 +33,6 @@ from typing import Any
 from spinefem.config import FACET_SPRING_LABELS
 from spinefem.errors import InputError
 from spinefem.forms.sectors import Sector
-from spinefem.names import STAGES
 
 __all__ = ["FACET_LABELS", "LIGAMENT_OF_STAGE", "Parameter", "config_set", "config_values",
            "config_with", "get_key", "set_key", "stage_parameters"]
@@ -94,12 +96,12 @@ def _annulus_parameters(stage: str, sector_factors: bool, matrix: bool) -> list[
     return out
 
 
-def _facet_parameters(stage: str, facet_gaps: bool) -> list[Parameter]:
-    out = [Parameter(f"facets.l4_l5.{k}", stage, (f"facets.l4_l5.{k}",), 5.0, 5000.0,
+def _facet_parameters(stage: str, facet_gaps: bool, level: str = "l4_l5") -> list[Parameter]:
+    out = [Parameter(f"facets.{level}.{k}", stage, (f"facets.{level}.{k}",), 5.0, 5000.0,
                      unit="N/mm") for k in FACET_LABELS]
     if facet_gaps:
-        out += [Parameter(f"facets.l4_l5.gap_offset_{k}", stage,
-                          (f"facets.l4_l5.gap_offset_{k}",), -0.45, 0.5, unit="mm",
+        out += [Parameter(f"facets.{level}.gap_offset_{k}", stage,
+                          (f"facets.{level}.gap_offset_{k}",), -0.45, 0.5, unit="mm",
                           log=False) for k in FACET_LABELS]
     return out
 
@@ -112,21 +114,24 @@ def stage_parameters(stage: str, sector_factors: bool = False,
     of each facet spring (mm, from the anatomy's facet_gap); ``matrix``: also scales of the
     annulus matrix coefficients c1 and c3.
     """
-    if stage not in STAGES:
-        raise InputError(f"stage {stage!r} is not one of {', '.join(STAGES)}")
+    from .data import CALIBRATION_STAGES, L5S1_STAGE
+
+    if stage not in CALIBRATION_STAGES:
+        raise InputError(f"stage {stage!r} is not one of {', '.join(CALIBRATION_STAGES)}")
+    if stage == L5S1_STAGE:
+        return _facet_parameters(stage, facet_gaps, level="l5_s1")
     if stage == "annulus_only":
         return _annulus_parameters(stage, sector_factors, matrix)
     if stage == "disc":
         return [Parameter("swelling.dT", stage, ("swelling.dT",), 0.0, 0.5, unit="degC",
                           log=False)]
+    from spinefem.mechanics.ligaments.laws import corridor_scale_bounds
+
     name = LIGAMENT_OF_STAGE[stage]
-    out = [Parameter(f"ligaments.scale_{name}", stage, (f"ligaments.scale_{name}",), 0.05, 20.0)]
+    lo, hi = corridor_scale_bounds(name)
+    out = [Parameter(f"ligaments.scale_{name}", stage, (f"ligaments.scale_{name}",), lo, hi)]
     if stage == "facets":
         out += _facet_parameters(stage, facet_gaps)
-    if name == "CL":
-        # the slack of the capsule fibres, a factor on the data set's (see LigamentOptions)
-        out.append(Parameter("ligaments.reference_strain_scale_CL", stage,
-                             ("ligaments.reference_strain_scale_CL",), -0.2, 1.1, log=False))
     return out
 
 

@@ -16,10 +16,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from spinefem.names import STAGES
-from spinefem.validation.acceptance import LEVEL, calibration_checks
+from spinefem.validation.acceptance import calibration_checks
 
-from .forward import computed_direction
+from .data import CALIBRATION_STAGES, rom_case
+from .forward import computed_case
 from .optimiser import Calibration, StageResult
 
 __all__ = ["mesh_label", "mesh_of", "plot_stage", "write_report"]
@@ -44,9 +44,9 @@ def mesh_of(cal: Calibration, config: Any) -> str:
     return mesh_label(config, dofs)
 
 
-def _curve_of(rec: dict[str, Any], direction: str, one_side: bool) -> tuple[list, list]:
+def _curve_of(rec: dict[str, Any], case: str, one_side: bool) -> tuple[list, list]:
     for c in rec.get("cases", []):
-        if c["case"] == f"rom:{computed_direction(direction, one_side)}":
+        if c["case"] == f"rom:{computed_case(case, one_side)}":
             return c.get("moment_Nm", []), c.get("rotation_deg", [])
     return [], []
 
@@ -59,12 +59,14 @@ def plot_stage(cal: Calibration, result: StageResult, path: Path) -> None:
     before = cal.load_evaluation(result.initial_key, collective=False)
     after = cal.load_evaluation(result.best_key, collective=False)
     panels = []
-    for d in data.directions:
-        curves = [FitCurve(f"spinefem {name}", style, *_curve_of(rec, d, cal.one_side))
+    for case in data.rom_cases():
+        curves = [FitCurve(f"spinefem {name}", style, *_curve_of(rec, case, cal.one_side))
                   for rec, style, name in ((before, "--", "first"), (after, "-", "best"))
                   if rec is not None]
-        panels.append(FitPanel(d, curves, [p for p in data.rom if p.direction == d]))
-    plot_stage_fit(f"{LEVEL} {result.stage}", panels, path)
+        points = [p for i, p in enumerate(data.rom)
+                  if rom_case(p.direction, data.preload_of(i)) == case]
+        panels.append(FitPanel(case, curves, points))
+    plot_stage_fit(f"{data.level} {result.stage}", panels, path)
 
 
 def _fmt(v: Any, digits: int = 3) -> str:
@@ -79,19 +81,24 @@ def _stage_lines(cal: Calibration, r: StageResult, path: Path) -> tuple[list[str
     """The section of a fitted stage (and its figure), and the residuals of its best evaluation."""
     lines = ["", f"## Stage {r.stage}", "", "| parameter | start | fitted | bounds |",
              "|---|---|---|---|"]
-    params = {p.name: cal.bounded(p) for s in STAGES for p in cal.parameters_of(s)}
+    params = {p.name: cal.bounded(p) for s in CALIBRATION_STAGES
+              for p in cal.parameters_of(s)}
     for name, a, b in zip(r.parameters, r.initial, r.best, strict=True):
         p = params[name]
         lines.append(f"| {name} [{p.unit}] | {a:.5g} | {b:.5g} | [{p.lo:g}, {p.hi:g}] |")
     before = cal.load_evaluation(r.initial_key, collective=False) or {}
     after = cal.load_evaluation(r.best_key, collective=False) or {}
-    lines += ["", "| target | experiment | first evaluation | best | error of best |",
-              "|---|---|---|---|---|"]
+    lines += ["", "| target | experiment | first evaluation | best | error of best | "
+              "in tolerances |", "|---|---|---|---|---|---|"]
     for rb, ra in zip(before.get("residuals", []), after.get("residuals", []), strict=True):
-        what = (f"{ra['direction']} at {ra['moment_Nm']:g} N*m (deg)" if ra["kind"] == "rom"
-                else f"{ra['direction']} (MPa)")
+        unit = "deg" if ra["kind"] == "rom" else "MPa"
+        pre = f" + {ra['preload_N']:g} N" if ra.get("preload_N") else ""
+        what = (f"{ra['kind'] if ra['kind'] != 'rom' else 'ROM'} {ra['direction']} at "
+                f"{ra['moment_Nm']:g} N*m{pre} ({unit})" if ra["moment_Nm"] is not None
+                else f"{ra['direction']} ({unit})")
         lines.append(f"| {what} | {ra['experiment']:.3g} | {_fmt(rb['model'])} | "
-                     f"{_fmt(ra['model'])} | {100 * ra['relative_error']:+.0f} % |")
+                     f"{_fmt(ra['model'])} | {100 * ra['relative_error']:+.0f} % | "
+                     f"{_fmt(ra.get('residual'), 2)} |")
     png = path / f"fit_{r.stage}.png"
     plot_stage(cal, r, png)
     lines += ["", f"![{r.stage}]({png.name})"]
@@ -104,8 +111,9 @@ def write_report(cal: Calibration, path: Path, mesh: str, extra: Sequence[str] =
 
     lines = [f"# spinefem calibration ({datetime.date.today().isoformat()})", "",
              f"Mesh: {mesh}. Budget {cal.budget} evaluations per stage; objective: {cal.norm} "
-             f"squared relative ROM error + pressure weight x {cal.norm} squared relative "
-             "pressure error.",
+             "of the squared ROM misses in tolerances (max(0.5 deg, 25 %)) + pressure weight "
+             f"x {cal.norm} of the squared pressure misses in tolerances (max(0.05 MPa, 30 %)); "
+             "a residual within +-1 meets its target.",
              *extra, "", "## Stages", "",
              "| stage | parameters | evaluations (replayed) | objective before -> after | "
              "stop | data |", "|---|---|---|---|---|---|"]

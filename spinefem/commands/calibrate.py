@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import argparse
 
-from spinefem.names import STAGES
+from spinefem.names import CALIBRATION_STAGES
 
 
 def _data_arg(text: str) -> tuple[str | None, str]:
@@ -38,8 +38,10 @@ def _data_arg(text: str) -> tuple[str | None, str]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``spinefem calibrate``."""
-    parser.add_argument("--stages", nargs="+", default=list(STAGES), metavar="STAGE",
-                        help="stages to run, in protocol order (default: all)")
+    parser.add_argument("--stages", nargs="+", default=list(CALIBRATION_STAGES),
+                        metavar="STAGE",
+                        help="stages to run, in protocol order (default: all): "
+                             f"{', '.join(CALIBRATION_STAGES)}")
     parser.add_argument("--data", action="append", default=[], metavar="[STAGE=]CSV",
                         type=_data_arg,
                         help="ROM data (format of spinefem/data/rom_*.csv), for STAGE or with "
@@ -102,8 +104,9 @@ def run(args: argparse.Namespace) -> int:
     from spinefem.errors import InputError
 
     for stage in args.stages:
-        if stage not in STAGES:
-            raise InputError(f"--stages: {stage!r} is not one of {', '.join(STAGES)}")
+        if stage not in CALIBRATION_STAGES:
+            raise InputError(f"--stages: {stage!r} is not one of "
+                             f"{', '.join(CALIBRATION_STAGES)}")
     try:
         refine: int | dict[str, int] = (
             int(args.refine) if "=" not in args.refine else

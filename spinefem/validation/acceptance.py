@@ -208,21 +208,28 @@ def calibration_checks(rows_by_stage: dict[str, list[dict[str, Any]]]
     """The targets checked on a calibration's residual tables: (check, model, verdict).
 
     ``rows_by_stage``: the residuals of the best evaluation of each stage
-    (:func:`spinefem.calibration.objective.objective`). ROM rows are judged by their relative
-    error; a pressure row by the experiment's mean +- SD, or without an SD by
+    (:func:`spinefem.calibration.objective.objective`). A ROM row or a pressure under a moment
+    is met within its tolerance (the step-wise acceptance: max(0.5 deg, 25 %), max(0.05 MPa,
+    30 %)); the pressure under 2000 N by the experiment's mean +- SD, the unloaded pressure by
     :data:`UNLOADED_PRESSURE_MPA`.
     """
     out = []
-    for r in rows_by_stage.get(ROM_DISC.stage, []):
-        if r["kind"] == "rom" and r["moment_Nm"] in ROM_DISC.moments_Nm:
-            out.append(_rom_check(ROM_DISC, r))
-        elif r["kind"] == "pressure":
+    for stage, rows in rows_by_stage.items():
+        for r in rows:
+            if r["moment_Nm"] is not None:
+                rom = r["kind"] == "rom"
+                unit, tol = ("deg", "max(0.5 deg, 25 %)") if rom else ("MPa",
+                                                                       "max(0.05 MPa, 30 %)")
+                ok = math.isfinite(r["model"]) and abs(r.get("residual", math.inf)) <= 1.0
+                what = "ROM" if rom else "pressure"
+                out.append((f"{stage} {what} {r['direction']} at {r['moment_Nm']:g} N*m within "
+                            f"{tol} of {r['experiment']:.3g} {unit}",
+                            f"{r['model']:.3g} {unit} ({100 * r['relative_error']:+.0f} %)",
+                            "met" if ok else "NOT met"))
+                continue
             lo, hi = ((r["experiment"] - r["sd"], r["experiment"] + r["sd"]) if r.get("sd")
                       else UNLOADED_PRESSURE_MPA)
             ok = lo <= r["model"] <= hi
-            out.append((f"{r['direction']} in [{lo:.2f}, {hi:.2f}] MPa",
+            out.append((f"{stage} {r['direction']} in [{lo:.2f}, {hi:.2f}] MPa",
                         f"{r['model']:.3f} MPa", "met" if ok else "NOT met"))
-    for r in rows_by_stage.get(ROM_INTACT.stage, []):
-        if r["kind"] == "rom" and r["moment_Nm"] in ROM_INTACT.moments_Nm:
-            out.append(_rom_check(ROM_INTACT, r))
     return out

@@ -16,7 +16,7 @@ import pytest
 
 import spinefem  # noqa: F401  (orders the FEniCSx stack)
 from spinefem import calibration as cal
-from spinefem.config import calibrated_overlay, config_to_dict, load_config, parse_config
+from spinefem.config import calibrated_overlay, load_config, parse_config
 from spinefem.errors import InputError
 from spinefem.forms.sectors import Sector
 from spinefem.io.experiments import load_rom_csv
@@ -91,10 +91,27 @@ def test_each_stage_varies_only_its_structure():
     assert names["facets"] == ["ligaments.scale_ITL",
                                *(f"facets.l4_l5.{k}" for k in cal.FACET_LABELS)]
     assert names["intact"] == ["ligaments.scale_SSL"]
-    assert names["CL"] == ["ligaments.scale_CL", "ligaments.reference_strain_scale_CL"]
+    assert names["CL"] == ["ligaments.scale_CL"]
     assert names["ALL"] == ["ligaments.scale_ALL"]
-    # L5-S1 facet springs are never calibration parameters
+    # the L5-S1 facet springs are free only at the L5-S1 stage, and alone
     assert not any("l5_s1" in n for ns in names.values() for n in ns)
+    assert [p.name for p in cal.stage_parameters("L5-S1")] == [
+        f"facets.l5_s1.{k}" for k in cal.FACET_LABELS]
+
+
+def test_ligament_scales_keep_the_curves_in_their_corridors():
+    from spinefem.io.reference import pintar_corridors
+
+    for name, c in pintar_corridors().items():
+        (p,) = cal.stage_parameters(next(s for s, lig in cal.LIGAMENT_OF_STAGE.items()
+                                         if lig == name))[:1]
+        lo, hi = c.band(2.0)
+        for scale in (p.lo, p.hi):
+            assert all(a - 1e-9 <= scale * f <= b + 1e-9
+                       for a, f, b in zip(lo, c.force_N, hi, strict=True))
+        # the tightest point bounds the factor: one step beyond it leaves the corridor
+        assert not all(a <= 1.01 * p.hi * f <= b for a, f, b in zip(lo, c.force_N, hi,
+                                                                     strict=True))
 
 
 def test_facet_gaps_are_parameters_of_the_facet_stage_and_reach_the_spring_laws():
@@ -124,24 +141,70 @@ def test_matrix_scales_are_parameters_of_the_annulus_stage():
     assert cfg.materials.annulus.c2 == base.materials.annulus.c2
 
 
-def test_min_moment_leaves_out_the_neutral_zone_points():
-    every = cal.collect_data(["disc", "intact"], pressures=False)
-    some = cal.collect_data(["disc", "intact"], pressures=False, min_moment_Nm=2.5)
-    assert any(p.moment_Nm < 2.5 for p in every["disc"].rom)
-    assert all(p.moment_Nm >= 2.5 for p in some["disc"].rom)
-    kept = [p for p in every["disc"].rom if p.moment_Nm >= 2.5]
-    assert list(some["disc"].rom) == kept and some["intact"].rom == every["intact"].rom
+def test_every_stage_fits_its_stepwise_condition_from_its_own_neutral_position():
+    from spinefem.io.reference import heuer_rom
+
+    data = cal.collect_data(list(STAGES))
+    for stage in STAGES:
+        d = data[stage]
+        assert {p.moment_Nm for p in d.rom} == set(cal.FIT_MOMENTS_NM)
+        assert len(d.rom) == 16 and len(cal.cases_of(d)) == 4 + bool(d.pressures)
+        assert d.directions == ["flexion", "extension", "lateral_bending_right",
+                                "axial_rotation_left"]
+        heuer = {(p.direction, p.moment_Nm): p.from_own_neutral_deg for p in heuer_rom()
+                 if p.stage == stage}
+        assert all(p.rotation_deg == heuer[(p.direction, p.moment_Nm)] for p in d.rom)
+        # pressure under flexion wherever there is a nucleus
+        assert [q.moment_Nm for q in d.moment_pressures] == (
+            [] if stage == "annulus_only" else list(cal.PRESSURE_MOMENTS_NM))
+    assert [t.case for t in data["disc"].pressures] == list(cal.PRESSURE_CASES)
+    assert not any(data[s].pressures for s in STAGES if s != "disc")
+
+
+def test_min_moment_leaves_out_the_users_neutral_zone_points(tmp_path):
+    (tmp_path / "d.csv").write_text(FLEXION.replace("2.5,5.49", "1.0,2.0"))
+    points = load_rom_csv(tmp_path / "d.csv", stage="disc")
+    every = cal.collect_data(["disc"], points, shipped=False, pressures=False)
+    some = cal.collect_data(["disc"], points, shipped=False, pressures=False,
+                            min_moment_Nm=2.5)
+    assert [p.moment_Nm for p in every["disc"].rom] == [1.0, 5.0]
+    assert [p.moment_Nm for p in some["disc"].rom] == [5.0]
     with pytest.raises(InputError, match="--min-moment-Nm"):
         cal.collect_data(["disc"], min_moment_Nm=-1.0)
 
 
+def test_l5s1_stage_fits_panjabi_with_preload_and_guan_without_within_one_sd():
+    d = cal.collect_data(["L5-S1"])["L5-S1"]
+    assert (d.segment, d.level, d.model_stage) == ("L4-S1", "L5-S1", "intact")
+    assert len(d.rom) == len(d.rom_preload_N) == len(d.rom_tolerance_deg) == 26
+    cases = cal.cases_of(d, one_side=True)
+    assert ("rom", "flexion+100N") in cases and ("rom", "flexion") in cases
+    assert ("rom", "axial_rotation_right+100N") not in cases  # mirrored from the left
+    assert len(cases) == 7
+    # a model 1 SD above every mean: each residual is 1
+    results = [{"case": f"rom:{c}", "moment_Nm": [], "rotation_deg": []} for _, c in cases]
+    by = {r["case"]: r for r in results}
+    for i, p in enumerate(d.rom):
+        r = by[f"rom:{cal.computed_case(cal.rom_case(p.direction, d.preload_of(i)), True)}"]
+        if p.direction.endswith("_right"):
+            continue
+        r["moment_Nm"].append(p.moment_Nm)
+        r["rotation_deg"].append(p.rotation_deg + d.rom_tolerance_deg[i])
+    for r in results:
+        order = sorted(range(len(r["moment_Nm"])), key=r["moment_Nm"].__getitem__)
+        r["moment_Nm"] = [r["moment_Nm"][k] for k in order]
+        r["rotation_deg"] = [r["rotation_deg"][k] for k in order]
+    _, rows = cal.objective(results, d, one_side=True)
+    left = [r for r in rows if not r["direction"].endswith("_right")]
+    assert [r["residual"] for r in left] == pytest.approx([1.0] * len(left))
+
+
 def test_capsule_slack_reaches_the_capsular_law_only():
-    base = load_config(COARSE, calibrated=False)
+    base = cal.config_set(load_config(COARSE, calibrated=False),
+                          {"ligaments.dataset": "remus2021"})
     remus = base.ligaments.law("CL", "L4-L5")
     assert base.ligaments.reference_strain_scale_CL == 1.0 and remus.reference_strain == 0.55
-    slack = next(p for p in cal.stage_parameters("CL") if "reference_strain" in p.name)
-    assert slack.initial(config_to_dict(base)) == 1.0
-    cfg = cal.config_with(base, [slack], [0.2])
+    cfg = cal.config_set(base, {"ligaments.reference_strain_scale_CL": 0.2})
     assert cfg.ligaments.law("CL", "L4-L5").reference_strain == pytest.approx(0.11)
     assert cfg.ligaments.law("CL", "L5-S1").reference_strain == pytest.approx(0.11)
     assert cfg.ligaments.law("ALL", "L4-L5") == base.ligaments.law("ALL", "L4-L5")
@@ -149,7 +212,7 @@ def test_capsule_slack_reaches_the_capsular_law_only():
         parse_config({"ligaments": {"reference_strain_scale_CL": -3.0}})
 
 
-def test_objective_mean_or_max_of_the_squared_relative_errors():
+def test_objective_mean_or_max_of_the_squared_misses_in_tolerances():
     from spinefem.io.experiments import RomPoint
 
     points = tuple(RomPoint("L4-L5", d, "intact", 10.0, 5.0, "test")
@@ -161,10 +224,33 @@ def test_objective_mean_or_max_of_the_squared_relative_errors():
     f_mean, rows = cal.objective(results, data)
     f_max, _ = cal.objective(results, data, norm="max")
     assert [r["relative_error"] for r in rows] == pytest.approx([0.2, -0.1])
-    assert f_mean == pytest.approx((0.04 + 0.01) / 2)
-    assert f_max == pytest.approx(0.04)
+    # tolerance max(0.5 deg, 25 % of 5 deg) = 1.25 deg: residuals 0.8 and -0.4
+    assert [r["residual"] for r in rows] == pytest.approx([0.8, -0.4])
+    assert f_mean == pytest.approx((0.64 + 0.16) / 2)
+    assert f_max == pytest.approx(0.64)
+    # small rotations: the tolerance is 0.5 deg
+    small = cal.StageData("intact", (RomPoint("L4-L5", "flexion", "intact", 10.0, 1.0, "t"),))
+    _, (row,) = cal.objective([{"case": "rom:flexion", "moment_Nm": [10.0],
+                                "rotation_deg": [1.4]}], small)
+    assert row["residual"] == pytest.approx(0.8)
     with pytest.raises(InputError, match="--objective"):
         cal.objective(results, data, norm="median")
+
+
+def test_pressure_under_flexion_is_read_along_the_flexion_ramp():
+    from spinefem.io.experiments import RomPoint
+
+    data = cal.StageData("disc", (RomPoint("L4-L5", "flexion", "disc", 10.0, 5.0, "t"),),
+                         moment_pressures=(cal.MomentPressure("flexion", 5.0, 0.2, "t"),))
+    res = [{"case": "rom:flexion", "moment_Nm": [2.5, 7.5, 10.0], "rotation_deg": [2, 4, 5.0],
+            "idp_MPa": [0.15, 0.25, 0.3], "unloaded_idp_MPa": 0.1}]
+    _, rows = cal.objective(res, data)
+    assert rows[1]["kind"] == "pressure" and rows[1]["model"] == pytest.approx(0.2)
+    assert rows[1]["residual"] == pytest.approx(0.0)
+    # below the first increment the curve starts from the unloaded pressure
+    low = dataclasses.replace(data, moment_pressures=(cal.MomentPressure("flexion", 1.25,
+                                                                         0.125, "t"),))
+    assert cal.objective(res, low)[1][1]["model"] == pytest.approx(0.125)
 
 
 def test_config_with_scales_every_sector_and_validates():
@@ -217,27 +303,31 @@ def test_only_annulus_coefficients_and_swelling_are_taken_in_place():
     assert not cal.updated_in_place("mesh.refine")
 
 
-def test_acceptance_checks_of_a_calibration_use_the_acceptance_table():
-    from spinefem.validation.acceptance import ROM_DISC, ROM_INTACT, calibration_checks
+def test_acceptance_checks_of_a_calibration_use_the_tolerances():
+    from spinefem.validation.acceptance import calibration_checks
 
-    def rom(direction, moment, error):
+    def rom(direction, moment, residual):
         return {"kind": "rom", "direction": direction, "moment_Nm": moment, "experiment": 5.0,
-                "model": 5.0 * (1 + error), "relative_error": error}
+                "model": 5.0 + 1.25 * residual, "relative_error": 0.25 * residual,
+                "residual": residual}
 
-    rows = {"disc": [rom("flexion", 5.0, 0.29), rom("extension", 5.0, -0.31),
-                     rom("flexion", 1.0, 0.0),
-                     {"kind": "pressure", "direction": "unloaded_lying_prone", "experiment": 0.1,
-                      "sd": None, "model": 0.21, "relative_error": 1.1},
-                     {"kind": "pressure", "direction": "compression", "experiment": 1.74,
-                      "sd": 0.52, "model": 1.5, "relative_error": -0.14}],
-            "intact": [rom("flexion", 10.0, -0.2), rom("flexion", 7.5, 0.0)]}
+    rows = {"disc": [rom("flexion", 5.0, 0.9), rom("extension", 5.0, -1.1),
+                     {"kind": "pressure", "direction": "flexion", "moment_Nm": 5.0,
+                      "experiment": 0.2, "model": 0.24, "relative_error": 0.2,
+                      "residual": 0.67},
+                     {"kind": "pressure", "direction": "unloaded_lying_prone",
+                      "moment_Nm": None, "experiment": 0.1, "sd": None, "model": 0.21,
+                      "relative_error": 1.1, "residual": 2.2},
+                     {"kind": "pressure", "direction": "compression", "moment_Nm": None,
+                      "experiment": 1.74, "sd": 0.52, "model": 1.5, "relative_error": -0.14,
+                      "residual": -0.46}]}
     checks = calibration_checks(rows)
-    assert [c[2] for c in checks] == ["met", "NOT met", "NOT met", "met", "met"]
-    assert checks[0][0] == "disc flexion at 5 N*m within 30 % of 5 deg"
-    assert checks[2][0] == "unloaded_lying_prone in [0.05, 0.20] MPa"
-    assert checks[3][0] == "compression in [1.22, 2.26] MPa"
-    assert checks[4][0] == "intact flexion at 10 N*m within 20 % of 5 deg"
-    assert (ROM_DISC.tolerance, ROM_INTACT.tolerance) == (0.30, 0.20)
+    assert [c[2] for c in checks] == ["met", "NOT met", "met", "NOT met", "met"]
+    assert checks[0][0] == "disc ROM flexion at 5 N*m within max(0.5 deg, 25 %) of 5 deg"
+    assert checks[2][0] == ("disc pressure flexion at 5 N*m within max(0.05 MPa, 30 %) of "
+                            "0.2 MPa")
+    assert checks[3][0] == "disc unloaded_lying_prone in [0.05, 0.20] MPa"
+    assert checks[4][0] == "disc compression in [1.22, 2.26] MPa"
 
 
 def test_overlay_text_parses_with_provenance_for_every_value(tmp_path):

@@ -17,14 +17,18 @@ Laws (frozen dataclasses; parameters are fields with unit/source/bounds metadata
 - :class:`PintarLaw`, d = l - l0 (mm): F = k d (linear), or with a toe of length dt:
   F = k d^2/(2 dt) for 0 < d < dt, F = k (d - dt/2) beyond (C1).
 
-Default data set: ``remus2021`` (spinefem/data/ligaments_toe_region_remus2021.csv). It is the only
-one of the three that is a calibrated set (the parameters of an open lumbosacral model, fitted as
-a whole) and the only one with per-level values for all seven ligaments (ALL, PLL, LF, CL, ISL,
-SSL, ITL), with a toe region like the seed paper's Fig. 11 curves. Pintar
-1992 has no capsular ligament (CL) and gives a linear stiffness only; the bilinear moduli are
-level-independent. Both are selectable (``dataset="pintar1992"`` or ``"bilinear"``).
-:class:`LigamentOptions` (a config section) picks the data set and a calibration force factor per
-ligament.
+Default data set: ``pintar1992_curves``. Each ligament is the mean whole-ligament
+force-elongation curve of Pintar et al. 1992 (Fig. 1, L4-S1 group, both levels): a
+:class:`TabulatedLaw` through (0, 0), the means at 20, 40, 60 and 80 % of the failure elongation
+and the failure point, taut at the geometric length (no slack, no pre-tension). The calibration
+scales each curve only within its corridor, mean +- 2 SD where measured
+(:func:`corridor_scale_bounds`), so that every curve stays a measured one; forces beyond the
+failure force are flagged by the studies, not prevented by the law. The intertransverse ligament,
+which Pintar did not test, takes the linear stiffness of Chazal et al. 1985 (50 N/mm, both
+levels). The other sets: ``remus2021`` (the toe-region parameters of an open lumbosacral model,
+fitted as a whole, per level, with a CL), ``pintar1992`` (the linear stiffnesses per level, no CL)
+and ``bilinear`` (level-independent moduli). :class:`LigamentOptions` (a config section) picks
+the data set and a calibration force factor per ligament.
 """
 
 from __future__ import annotations
@@ -49,12 +53,15 @@ from spinefem.parameters import check, param, validate
 log = logging.getLogger(__name__)
 
 LIGAMENT_NAMES: tuple[str, ...] = ("ALL", "PLL", "LF", "CL", "ISL", "SSL", "ITL")
-DATASETS: tuple[str, ...] = ("remus2021", "bilinear", "pintar1992")
-DEFAULT_DATASET = "remus2021"
+DATASETS: tuple[str, ...] = ("pintar1992_curves", "remus2021", "bilinear", "pintar1992")
+DEFAULT_DATASET = "pintar1992_curves"
 
 _REMUS = "Remus et al. 2021 PLoS ONE (ArtiSynth lumbosacral model)"
 _BILINEAR = "BMC Musculoskelet Disord 2013;14:220 Table 1 (Goel/Shirazi-Adl)"
 _PINTAR = "Pintar et al. 1992 J Biomech 25:1351 (via AnyBody AMMR)"
+_PINTAR_CURVES = "Pintar et al. 1992 J Biomech 25:1351, Fig. 1 (mean curves, L4-S1 group)"
+#: Width of the ligament corridors in standard deviations (mean +- CORRIDOR_SDS SD).
+CORRIDOR_SDS = 2.0
 
 
 # ----------------------------------------------------------------------------------------------
@@ -366,8 +373,42 @@ def _lookup(table: Mapping, key, dataset: str):
         ) from None
 
 
+@functools.cache
+def load_pintar_curves() -> dict[str, TabulatedLaw]:
+    """The mean Pintar 1992 curves of ALL, PLL, LF, CL, ISL and SSL as tabulated laws."""
+    from spinefem.io.reference import pintar_corridors
+
+    return {name: TabulatedLaw(elongation=(0.0, *c.elongation_mm, c.failure_elongation_mm),
+                               force_values=(0.0, *c.force_N, c.failure_force_N))
+            for name, c in pintar_corridors().items()}
+
+
+def corridor_scale_bounds(ligament: str, sds: float = CORRIDOR_SDS) -> tuple[float, float]:
+    """Force factors that keep the mean Pintar curve of ``ligament`` within its corridor.
+
+    A factor s keeps s F_mean(d_j) within F_mean(d_j) +- sds SD_j at every measured point j:
+    s in [max_j (1 - sds SD_j / F_j), min_j (1 + sds SD_j / F_j)]. The intertransverse ligament
+    has no corridor: a factor of 2 either way around Chazal's stiffness.
+    """
+    from spinefem.io.reference import pintar_corridors
+
+    corridors = pintar_corridors()
+    if ligament not in corridors:
+        return 0.5, 2.0
+    c = corridors[ligament]
+    rel = [sd / f for f, sd in zip(c.force_N, c.force_sd_N, strict=True)]
+    return max(0.0, 1.0 - sds * min(rel)), 1.0 + sds * min(rel)
+
+
 def default_law(ligament: str, level: str, dataset: str = DEFAULT_DATASET) -> LigamentLaw:
-    """The law of ``ligament`` at ``level`` from ``dataset`` (default ``remus2021``)."""
+    """The law of ``ligament`` at ``level`` from ``dataset`` (default ``pintar1992_curves``)."""
+    if dataset == "pintar1992_curves":
+        if level not in LEVELS:
+            raise InputError(f"ligament level {level!r} unknown; expected one of {LEVELS}")
+        curves = load_pintar_curves()
+        if ligament in curves:
+            return curves[ligament]
+        return PintarLaw.pintar1992(ligament, level)
     if dataset == "remus2021":
         return ToeRegionLaw.remus2021(ligament, level)
     if dataset == "bilinear":
@@ -403,8 +444,9 @@ _SCALE = "calibration factor on the data set's force (1 = as published)"
 class LigamentOptions:
     """Which data set gives the ligament laws, and a calibration force factor per ligament."""
 
-    dataset: str = param(DEFAULT_DATASET, "-", "spinefem: Remus 2021 is the calibrated set with "
-                         "per-level values for all seven ligaments", choices=DATASETS)
+    dataset: str = param(DEFAULT_DATASET, "-", "spinefem: the measured whole-ligament curves "
+                         "(Pintar 1992) that the calibration keeps within their corridors",
+                         choices=DATASETS)
     scale_ALL: float = param(1.0, "-", _SCALE, (0.0, math.inf))
     scale_PLL: float = param(1.0, "-", _SCALE, (0.0, math.inf))
     scale_LF: float = param(1.0, "-", _SCALE, (0.0, math.inf))
