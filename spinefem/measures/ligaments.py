@@ -29,9 +29,9 @@ from spinefem.names import LEVELS
 
 __all__ = ["PINTAR_SOURCE", "ligament_curves", "operating_points", "write_ligaments"]
 
-PINTAR_SOURCE = ("Pintar et al. 1992, J Biomech 25:1351 (mean stiffness and failure strain per "
-                 "ligament and level, via the AnyBody repository; ITL from Chazal et al. 1985; "
-                 "no CL data)")
+PINTAR_SOURCE = ("Pintar et al. 1992, J Biomech 25:1351, Fig. 1 (mean force-elongation curves "
+                 "to failure with SD, L4-S1 group); ITL from Chazal et al. 1985 (via the AnyBody "
+                 "repository)")
 
 
 def ligament_curves(config: Any, levels: tuple[str, ...] = LEVELS,
@@ -142,6 +142,13 @@ def _summary_table(curves: list[dict[str, Any]], ops: list[dict[str, Any]]
     return table
 
 
+def _corridor_reach() -> float:
+    """An elongation (mm) beyond the last corridor point of every ligament."""
+    from spinefem.io.reference import pintar_corridors
+
+    return 1.05 * max(c.elongation_mm[-1] for c in pintar_corridors().values())
+
+
 def write_ligaments(config: Any, out: Path, levels: tuple[str, ...],
                     max_elongation_mm: float | None, points: int,
                     from_rom: Sequence[str]) -> dict[str, Any]:
@@ -172,9 +179,16 @@ def write_ligaments(config: Any, out: Path, levels: tuple[str, ...],
         atomic_write_csv(out / "operating_points.csv", keys, [[p[k] for k in keys] for p in ops],
                          comments=[f"ligament states of the ROM runs in {', '.join(from_rom)}"])
     plot_ligaments(curves, ops, out / "ligaments.png", source=config.ligaments.dataset)
+    from spinefem.validation.ligaments import corridor_rows, failure_rows
+
+    corridor = [r.to_json() for r in corridor_rows(
+        ligament_curves(config, levels, _corridor_reach(), points))]
+    failure = [r.to_json() for r in failure_rows(ops)]
     summary = {"study": "ligaments", "dataset": config.ligaments.dataset,
                "levels": list(levels), "max_elongation_mm": max_elongation_mm,
                "ligaments": _summary_table(curves, ops), "from_rom": [str(d) for d in from_rom],
+               "corridor": corridor, "all_inside_corridor": all(r["inside"] for r in corridor),
+               "failure": failure, "all_below_failure": all(r["below"] for r in failure),
                "operating_points": len(ops), "figure": "ligaments.png",
                "experiment_sources": [PINTAR_SOURCE], **provenance(config)}
     atomic_write_json(out / "summary.json", summary)

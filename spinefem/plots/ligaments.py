@@ -18,18 +18,21 @@ def plot_ligaments(curves: list[dict[str, Any]], points: list[dict[str, Any]],
                    path: str | Path, source: str = "") -> None:
     """One panel per ligament: force against elongation per level, and the experiment.
 
-    Operating points of ROM runs as dots; Pintar et al. 1992's mean stiffness of each ligament
-    and level as a dashed line from the slack point to the failure elongation (cross; no CL
-    data).
+    Operating points of ROM runs as dots; the corridor of Pintar et al. 1992 (mean +- 2 SD of
+    the whole-ligament curves, L4-S1 group) shaded, with its failure point (cross); for the
+    intertransverse ligament, which Pintar did not test, Chazal et al. 1985's stiffness as a
+    dashed line to its failure elongation.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from spinefem.io.reference import pintar_corridors
     from spinefem.mechanics.ligaments import pintar1992_measurements
 
     measured = pintar1992_measurements()
+    corridors = pintar_corridors()
 
     names = list(dict.fromkeys(c["ligament"] for c in curves))
     levels = list(dict.fromkeys(c["level"] for c in curves))
@@ -54,16 +57,26 @@ def plot_ligaments(curves: list[dict[str, Any]], points: list[dict[str, Any]],
         ax.set_xlim(0.0, xmax)
         shown = [f for c in curves if c["ligament"] == name
                  for f in np.asarray(c["force_N"])[np.asarray(c["elongation_mm"]) <= xmax]]
-        for level in levels:
-            if (name, level) not in measured:
-                continue
-            k, d_fail = measured[(name, level)]
-            d_end = min(d_fail, xmax)
-            ax.plot([0.0, d_end], [0.0, k * d_end], "--", lw=1, color=colours[level],
-                    label=f"Pintar 1992 {level}: {k:g} N/mm")
-            if d_fail <= xmax:
-                ax.plot([d_fail], [k * d_fail], "x", color=colours[level])
-            shown.append(k * d_end)
+        if name in corridors:
+            c = corridors[name]
+            lo, hi = c.band(2.0)
+            ax.fill_between(c.elongation_mm, lo, hi, color="0.6", alpha=0.35, lw=0,
+                            label="Pintar 1992 mean +- 2 SD")
+            ax.plot(c.elongation_mm, c.force_N, "s", ms=3, color="0.3")
+            ax.plot([c.failure_elongation_mm], [c.failure_force_N], "x", color="k",
+                    label=f"failure {c.failure_force_N:.0f} N")
+            shown += [h for h, d in zip(hi, c.elongation_mm, strict=True) if d <= xmax]
+        else:
+            for level in levels:
+                if (name, level) not in measured:
+                    continue
+                k, d_fail = measured[(name, level)]
+                d_end = min(d_fail, xmax)
+                ax.plot([0.0, d_end], [0.0, k * d_end], "--", lw=1, color=colours[level],
+                        label=f"Chazal 1985 {level}: {k:g} N/mm")
+                if d_fail <= xmax:
+                    ax.plot([d_fail], [k * d_fail], "x", color=colours[level])
+                shown.append(k * d_end)
         ax.set_ylim(0.0, 1.05 * max(shown or [1.0]) + 1e-9)
         ax.set_title(f"{name} ({PAPER_LABELS.get(name, name)})", fontsize=9)
         ax.set_xlabel("elongation beyond slack (mm)")
