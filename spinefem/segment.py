@@ -301,6 +301,20 @@ class Segment:
                     laws=laws, prefix=f"{side}_", name=f"facets {lv} {side}"))
         return out
 
+    def set_tissue_laws(self, config: Any) -> None:
+        """Take the ligament and facet laws of ``config`` in place (the rest must be unchanged).
+
+        The ligaments keep their insertions and take ``config.ligaments``' laws; the facet
+        joints are rebuilt from the landmarks with ``config.facets``. Both are point elements of
+        the coupling, which reads them at every assembly; the continuum, the bodies and the
+        state are untouched. A configuration differing in anything else needs a new Segment.
+        """
+        self.config = config
+        self.ligaments = [lig.with_law(config.ligaments.law(lig.name, lig.level))
+                          for lig in self.ligaments]
+        self.facet_joints = self._make_facets()
+        self.coupling.elements = [*self.ligaments, *self.facet_joints, *self.followers]
+
     # ------------------------------------------------------------------ measurements
     @property
     def dofs(self) -> int:

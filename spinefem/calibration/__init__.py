@@ -18,6 +18,7 @@ The targets and tolerances the report checks are those of :mod:`spinefem.validat
 """
 
 from .data import (
+    CALIBRATION_STAGES,
     FIT_MOMENTS_NM,
     PRESSURE_CASES,
     PRESSURE_MOMENTS_NM,

@@ -13,9 +13,15 @@ Shipped data, as the seed paper calibrated (:mod:`spinefem.io.reference`):
 The user's ROM points (``calibrate --data``) are added to the stage they name.
 
 L5-S1 is calibrated after the L4-L5 stages, as the seed paper did, in its own stage
-:data:`L5S1_STAGE`: the intact L4-S1 segment with only the L5-S1 facet springs free, against
-the intact L5-S1 ROM of Panjabi et al. 1994 (10 N*m with a 100 N follower preload) and Guan et
-al. 2007 (no preload, to 4 N*m), each point within one standard deviation of the mean.
+:data:`L5S1_STAGE`: the intact L5-S1 level with only its facet springs free, against the intact
+L5-S1 ROM of Panjabi et al. 1994 (10 N*m with a 100 N follower preload) and Guan et al. 2007 (no
+preload, to 4 N*m), each point within one standard deviation of the mean. Under a pure moment
+(and a follower preload along each level) every level of a segment carries the same moment and
+load, so the stage solves the L5-S1 segment alone (half the unknowns of L4-S1). The one
+difference: the moment's axes are those of the L5-S1 test frame rather than of the L4-S1 one,
+tilted from it in the sagittal plane (flexion-extension is the same; a lateral bending or axial
+moment of the L4-S1 frame has a small axial or lateral part at L5-S1). The ROM study of the
+intact L4-S1 segment shows the result in the whole segment.
 """
 
 from __future__ import annotations
@@ -123,12 +129,15 @@ def parse_rom_case(name: str) -> tuple[str, float]:
     return direction, float(preload[:-1]) if preload else 0.0
 
 
-def l5s1_data() -> StageData:
-    """The intact L5-S1 targets (module docstring): Panjabi 1994 and Guan 2007, tolerance 1 SD."""
+def l5s1_data(segment: str = "L5-S1") -> StageData:
+    """The intact L5-S1 targets (module docstring): Panjabi 1994 and Guan 2007, tolerance 1 SD.
+
+    ``segment``: the model, ``L5-S1`` or the whole ``L4-S1``.
+    """
     from spinefem.io.reference import l5s1_rom
 
     points = l5s1_rom()
-    return StageData(L5S1_STAGE, tuple(p.rom_point() for p in points), segment="L4-S1",
+    return StageData(L5S1_STAGE, tuple(p.rom_point() for p in points), segment=segment,
                      level="L5-S1", rom_preload_N=tuple(p.preload_N for p in points),
                      rom_tolerance_deg=tuple(p.sd_deg for p in points))
 
@@ -157,7 +166,7 @@ def collect_data(stages: Sequence[str], extra: Sequence[RomPoint] = (), shipped:
                     "fits the shipped Panjabi 1994 and Guan 2007 data)", len(ignored))
     for stage in stages:
         if stage == L5S1_STAGE:
-            out[stage] = l5s1_data() if shipped else StageData(stage, segment="L4-S1",
+            out[stage] = l5s1_data() if shipped else StageData(stage, segment="L5-S1",
                                                                level="L5-S1")
             continue
         rom = [p.rom_point() for p in heuer_rom()

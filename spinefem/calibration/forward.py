@@ -21,10 +21,11 @@ evaluation is deterministic and gives the same numbers on any number of ranks.
 A :class:`ModelCache` keeps a rank group's model from one evaluation to the next when the new
 configuration differs only in what the model takes in place (:func:`updated_in_place`): the
 annulus coefficients (:meth:`spinefem.forms.mixed.MixedFormulation.set_material`: Constants and
-the DG0 sector fields) and the swelling dT (read by :meth:`spinefem.segment.Segment.swell`). The
-kept model returns to its unloaded reference state, takes the new values and is swollen again;
-that gives the numbers of a new build. Any other difference (stage, mesh, ligament or facet
-laws) builds a new model.
+the DG0 sector fields), the swelling dT (read by :meth:`spinefem.segment.Segment.swell`) and the
+ligament factors and facet springs (:meth:`spinefem.segment.Segment.set_tissue_laws`). The kept
+model returns to its unloaded reference state, takes the new values and is swollen again; that
+gives the numbers of a new build. Any other difference (stage, mesh, anatomy, the ligament data
+set) builds a new model.
 """
 
 from __future__ import annotations
@@ -88,8 +89,9 @@ def cases_of(data: StageData, one_side: bool = False) -> list[tuple[str, str]]:
 
 def updated_in_place(key: str) -> bool:
     """Whether a kept model takes a new value of the dotted configuration ``key`` in place."""
-    return (key.startswith("materials.annulus.sectors.")
-            or key in ("materials.annulus.c1", "materials.annulus.c3", "swelling.dT"))
+    return (key.startswith(("materials.annulus.sectors.", "ligaments.scale_", "facets."))
+            or key in ("materials.annulus.c1", "materials.annulus.c3", "swelling.dT",
+                       "ligaments.reference_strain_scale_CL"))
 
 
 def _flat(config: Any) -> dict[str, str]:
@@ -131,6 +133,8 @@ class ModelCache:
             old = seg.config.materials.annulus
             if old != config.materials.annulus:
                 seg.formulation.set_material(old, config.materials.annulus)
+            if (seg.config.ligaments, seg.config.facets) != (config.ligaments, config.facets):
+                seg.set_tissue_laws(config)
             seg.config = config
             seg.restore(self._reference)
             for f in seg.followers:

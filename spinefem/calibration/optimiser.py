@@ -4,7 +4,7 @@ The seed paper (section 2.4) calibrated L4-L5 in the order opposite to the step-
 experiments: the annulus alone first, then the nucleus, each ligament, the facet springs, each
 stage varying only the structure it adds (:mod:`.parameters`), the earlier ones frozen.
 :class:`Calibration` does the same over :data:`spinefem.names.STAGES`, then fits the L5-S1
-facet springs in the intact L4-S1 segment (:data:`.data.L5S1_STAGE`).
+facet springs of the intact L5-S1 level (:data:`.data.L5S1_STAGE`).
 
 Stages without data. A stage keeps its parameters at their starting values when no data is given
 for it; with ``carry=True`` (default) those parameters are varied at the next stage that has data,
@@ -366,7 +366,8 @@ class Calibration:
                 continue
             log.info("stage %s: fitting %s to %d ROM points and %d pressures (%d cases per "
                      "evaluation, budget %d)", stage, ", ".join(p.name for p in params),
-                     len(data.rom), len(data.pressures), len(cases_of(data)), self.budget)
+                     len(data.rom), len(data.pressures) + len(data.moment_pressures),
+                     len(cases_of(data, self.one_side)), self.budget)
             config, result = self.fit_stage(stage, config, params, fine_config)
             self.results.append(result)
             if self.fine is not None:

@@ -10,7 +10,7 @@ Each stage of :data:`spinefem.names.STAGES` varies only the structure it adds:
 - ``ALL``, ``PLL``, ``CL``, ``LF``, ``ISL``, ``intact`` (SSL): ``ligaments.scale_<NAME>``, a force
   factor on the ligament's measured curve bounded so that the curve stays within its Pintar
   1992 corridor (:func:`spinefem.mechanics.ligaments.laws.corridor_scale_bounds`);
-- ``L5-S1`` (after ``intact``, in the intact L4-S1 segment): the five L5-S1 facet springs
+- ``L5-S1`` (after ``intact``, the intact L5-S1 level): the five L5-S1 facet springs
   ``facets.l5_s1.<label>`` (and with ``facet_gaps`` their gaps), as the seed paper did;
 - ``facets``: the intertransverse ligament's ``ligaments.scale_ITL`` (it goes with the vertebral
   arches) and the five spring stiffnesses ``facets.l4_l5.<label>`` (N/mm), optionally the gap

@@ -175,7 +175,7 @@ def test_min_moment_leaves_out_the_users_neutral_zone_points(tmp_path):
 
 def test_l5s1_stage_fits_panjabi_with_preload_and_guan_without_within_one_sd():
     d = cal.collect_data(["L5-S1"])["L5-S1"]
-    assert (d.segment, d.level, d.model_stage) == ("L4-S1", "L5-S1", "intact")
+    assert (d.segment, d.level, d.model_stage) == ("L5-S1", "L5-S1", "intact")
     assert len(d.rom) == len(d.rom_preload_N) == len(d.rom_tolerance_deg) == 26
     cases = cal.cases_of(d, one_side=True)
     assert ("rom", "flexion+100N") in cases and ("rom", "flexion") in cases
@@ -292,15 +292,39 @@ def test_one_side_takes_the_right_side_from_the_left():
     assert len(cal.cases_of(data)) == 3
 
 
-def test_only_annulus_coefficients_and_swelling_are_taken_in_place():
-    keys = {p.name: p.keys for s in STAGES
+def test_every_calibration_parameter_is_taken_in_place():
+    keys = {p.name: p.keys for s in cal.CALIBRATION_STAGES
             for p in cal.stage_parameters(s, sector_factors=True, facet_gaps=True, matrix=True)}
-    in_place = {name for name, ks in keys.items() if all(cal.updated_in_place(k) for k in ks)}
-    assert in_place == {n for n in keys if n.startswith("annulus.")} | {"swelling.dT"}
-    assert not any(cal.updated_in_place(k) for n, ks in keys.items() if n not in in_place
-                   for k in ks)
+    assert all(cal.updated_in_place(k) for ks in keys.values() for k in ks)
     assert not cal.updated_in_place("materials.annulus.c2")
     assert not cal.updated_in_place("mesh.refine")
+    assert not cal.updated_in_place("ligaments.dataset")
+    assert not cal.updated_in_place("anatomy.l4_l5.disc_height_anterior")
+
+
+def test_a_kept_model_takes_new_ligament_and_facet_laws_like_a_new_build():
+    """In place or built anew: the same rotation-control curve to 1e-10."""
+    from spinefem.segment import Segment
+
+    comm = MPI.COMM_SELF
+    base = load_config(COARSE, calibrated=False)
+    new = cal.config_set(base, {"ligaments.scale_ITL": 1.8, "facets.l4_l5.axial": 900.0,
+                                "facets.l4_l5.gap_offset_axial": -0.3})
+
+    def curve(seg):
+        seg.swell()
+        states = seg.rotation("axial_rotation_left", 3.0, marks=[0.5])
+        return [s.applied_moment_Nm[2] for s in states]
+
+    models = cal.ModelCache()
+    first = models.segment(base, "facets", comm)
+    before = curve(first)
+    kept = models.segment(new, "facets", comm)
+    assert kept is first and (models.builds, models.updates) == (1, 1)
+    in_place = curve(kept)
+    fresh = curve(Segment(new, segment="L4-L5", stage="facets", comm=comm))
+    assert in_place == pytest.approx(fresh, rel=1e-10, abs=1e-10)
+    assert in_place != pytest.approx(before, rel=1e-3)
 
 
 def test_acceptance_checks_of_a_calibration_use_the_tolerances():
