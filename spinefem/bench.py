@@ -22,6 +22,10 @@ timers), ``factorisation`` (PETSc MatLUFactorSym + MatLUFactorNum events), ``sol
 ``overhead_factor_without_setup`` leaves mesh generation and compilation out of the wall time.
 Peak memory: ``ru_maxrss`` of the process, max over ranks (for B1 and B2, run in one process,
 the peak of the process up to the end of that case).
+
+Machine probe: after each case (each B3 point), ``numpy_probe_s`` is the time of one numpy
+solve of a seeded 2500 x 2500 system in a child process with one BLAS thread (best of 2), printed
+as ``np`` beside the case's wall time: on a shared machine it tells a slow machine from slow code.
 """
 
 from __future__ import annotations
@@ -409,8 +413,10 @@ def bench_b3(config_path: str | None, refines: Sequence[int] = (1, 2, 3),
             for r in refines:
                 for n in ranks:
                     ooc = out_of_core_from is not None and r >= out_of_core_from
-                    points.append(_launch_point(int(r), int(n), config_path, cache, Path(tmp),
-                                                out_of_core=ooc))
+                    point = _launch_point(int(r), int(n), config_path, cache, Path(tmp),
+                                          out_of_core=ooc)
+                    point["numpy_probe_s"] = _numpy_probe()
+                    points.append(point)
         compile_cold = points[0].get("compile_s") if points and cold_cache else None
         compile_cached = [p["compile_s"] for p in points[1:] if "compile_s" in p]
         fits = {}
@@ -503,9 +509,13 @@ def run_bench(config: Any, cases: Sequence[str] = CASES, config_path: str | None
             progress(case)
         if case == "B1":
             results["B1"] = bench_b1(config, comm, refine=refine)
+            probe = numpy_probe_s(comm)
+            for rec in results["B1"]:
+                rec["numpy_probe_s"] = probe
         elif case == "B2":
             results["B2"] = bench_b2(config, comm, refine=refine, mirror=mirror,
                                      out=None if out is None else Path(out) / "B2")
+            results["B2"]["numpy_probe_s"] = numpy_probe_s(comm)
         elif case == "B3":
             results["B3"] = bench_b3(config_path, refines=refines, ranks=b3_ranks, comm=comm,
                                      cold_cache=cold_cache, out_of_core_from=out_of_core_from)
@@ -515,6 +525,53 @@ def run_bench(config: Any, cases: Sequence[str] = CASES, config_path: str | None
     results.update(provenance(config, mesh={"refine": refine or config.mesh.refine},
                               comm=comm, benchmark=list(cases)))
     return results
+
+
+#: Size of the dense system of the machine-speed probe (``numpy_probe_s`` of every record).
+NUMPY_PROBE_N = 2500
+_NUMPY_PROBE = f"""
+import time
+import numpy as np
+rng = np.random.default_rng(0)
+a = rng.standard_normal(({NUMPY_PROBE_N}, {NUMPY_PROBE_N}))
+b = rng.standard_normal({NUMPY_PROBE_N})
+best = float("inf")
+for _ in range(2):
+    t = time.perf_counter()
+    np.linalg.solve(a, b)
+    best = min(best, time.perf_counter() - t)
+print(best)
+"""
+
+
+def _numpy_probe() -> float | None:
+    """Seconds of one numpy solve of a seeded 2500 x 2500 system on one core (best of 2).
+
+    Run in a child process with one BLAS thread, so that it measures one core of the machine as
+    loaded at that moment (a slow probe beside a slow case says the machine, not the code, was
+    slow). None if the child fails.
+    """
+    env = _child_env(None) | {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                              "MKL_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, "-c", _NUMPY_PROBE], env=env, capture_output=True,
+                          text=True)
+    try:
+        return float(proc.stdout.strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        log.warning("numpy probe failed (exit %d): %s", proc.returncode, proc.stderr.strip())
+        return None
+
+
+def numpy_probe_s(comm: MPI.Comm = MPI.COMM_WORLD) -> float | None:
+    """:func:`_numpy_probe` on rank 0, its value on every rank (collective).
+
+    The other ranks sleep meanwhile (a non-blocking barrier), so they do not load the machine.
+    """
+    value = _numpy_probe() if comm.rank == 0 else None
+    request = comm.Ibarrier()
+    while not request.Test():
+        time.sleep(0.01)
+    return comm.bcast(value, root=0)
 
 
 def _fmt(value: Any, spec: str = ".2f") -> str:
@@ -528,9 +585,11 @@ def _fmt(value: Any, spec: str = ".2f") -> str:
 def format_report(results: dict[str, Any]) -> str:
     """The printed table: one line per case, the B3 points, the exponent and the targets."""
     lines = [f"load average (1 min) at start {results['load_average_start'][0]:.1f}, at end "
-             f"{results['load_average_end'][0]:.1f} (2 cores; timings inflate above 2)"]
+             f"{results['load_average_end'][0]:.1f} (2 cores; timings inflate above 2); np: "
+             f"seconds of a {NUMPY_PROBE_N} x {NUMPY_PROBE_N} numpy solve on one core, measured "
+             "after the case"]
     head = (f"{'case':<16}{'rk':>3}{'dofs':>9}{'incr':>6}{'its':>6}{'it/inc':>7}{'LU':>5}"
-            f"{'wall':>8}"
+            f"{'wall':>8}{'np':>6}"
             + "".join(f"{p[:7]:>8}" for p in PHASES) + f"{'ovh':>6}{'MiB':>8}{'load':>6}")
     lines.append(head)
     lines.append("-" * len(head))
@@ -544,6 +603,7 @@ def format_report(results: dict[str, Any]) -> str:
         lines.append(f"{r['case']:<16}{r['ranks']:>3}{r['dofs']:>9}{r['increments']:>6}"
                      f"{r['newton_iterations']:>6}{_fmt(r['iterations_per_increment']):>7}"
                      f"{r.get('factorisations', ''):>5}{_fmt(r['wall_s'], '.1f'):>8}"
+                     f"{_fmt(r.get('numpy_probe_s')):>6}"
                      + "".join(f"{_fmt(ph[p], '.1f'):>8}" for p in PHASES)
                      + f"{_fmt(r['overhead_factor']):>6}{_fmt(r['peak_memory_MiB'], '.0f'):>8}"
                      f"{_fmt(r['load_average'][1], '.1f'):>6}")

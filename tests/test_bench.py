@@ -179,3 +179,21 @@ def test_case_option():
     assert parse_cases("b3,B1") == ["B1", "B3"]
     with pytest.raises(InputError):
         parse_cases("B4")
+
+
+def test_numpy_probe_beside_each_case(results):
+    """Every case record carries the one-core numpy probe and the table prints it beside the
+    case's wall time; a record from before the probe (no key) still prints."""
+    records = [*results["B1"], *results["B3"]["points"]]
+    for rec in records:
+        assert rec["numpy_probe_s"] > 0
+    lines = format_report(results).splitlines()
+    head = next(line for line in lines if line.startswith("case"))
+    assert head.split()[:9] == ["case", "rk", "dofs", "incr", "its", "it/inc", "LU", "wall", "np"]
+    for rec in records:
+        row = next(line for line in lines if line.startswith(rec["case"]))
+        assert row.split()[-len(PHASES) - 4] == f"{rec['numpy_probe_s']:.2f}"
+    old = {k: v for k, v in results["B1"][0].items() if k != "numpy_probe_s"}
+    text = format_report({"load_average_start": [0.0], "load_average_end": [0.0], "B1": [old]})
+    row = next(line for line in text.splitlines() if line.startswith(old["case"]))
+    assert row.split()[-len(PHASES) - 4] == "-"

@@ -11,7 +11,9 @@ cold, the others from the cache). Points from refine 3 on keep their LU factors 
 (--out-of-core-from): refine 3 takes about 21 min on 1 rank and 23 min on 2, the whole default
 run about 50 min. Every case reports dofs, increments, Newton iterations, the time in mesh
 generation, form compilation, assembly, factorisation, solve and the rest, peak memory and the
-overhead factor wall / (assembly + factorisation + solve), and the speed targets met or missed.
+overhead factor wall / (assembly + factorisation + solve), the one-core numpy probe measured
+after it (np: seconds of a 2500 x 2500 numpy solve with one BLAS thread, JSON numpy_probe_s; it
+says how fast the machine was at the time), and the speed targets met or missed.
 
 Writes DIR/bench.json (every figure, per-rank phases, provenance), DIR/bench.txt (the printed
 table) and DIR/B2/cases/*.json (each B2 direction as it completes).
