@@ -417,7 +417,7 @@ def _mesh(root: ET.Element, model: FebioModel, mat_ids: dict[str, int]) -> dict[
             continue
         for family, values in (("fibre_1", model.fibre_1), ("fibre_2", model.fibre_2)):
             block = _sub(data, "ElementData", name=f"{family}_{part}", elem_set=part,
-                         data_type="vec3")
+                         data_type="vec3", format="ITEM")  # one value per element
             for lid, c in enumerate(cells, start=1):
                 _sub(block, "e", _vec(values[c]), lid=str(lid))
     return sets

@@ -151,6 +151,7 @@ def test_fibre_directions_per_annulus_element(exported, mesh_counts, config):
         for family in ("fibre_1", "fibre_2"):
             block = maps[f"{family}_{part}"]
             assert block.get("elem_set") == part and block.get("data_type") == "vec3"
+            assert block.get("format") == "ITEM"
             assert [int(e.get("lid")) for e in block] == list(range(1, n + 1))
             f[family] = np.array([_floats(e.text) for e in block])
         total += len(f["fibre_1"])
@@ -269,6 +270,27 @@ def test_bad_input_is_one_line_exit_2(args, message, capsys):
             err = capsys.readouterr().err.strip().splitlines()
             assert len(err) == 1 and message in err[0]
         assert not (out / "x").exists()
+    finally:
+        MPI.COMM_WORLD.barrier()
+        if MPI.COMM_WORLD.rank == 0:
+            shutil.rmtree(out, ignore_errors=True)
+
+
+def test_l5_s1_annulus_only(config):
+    """The other level and the disc stage without nucleus: S1 fixed, L5 loaded, no nucleus."""
+    out = _shared_dir()
+    try:
+        feb = export_febio(config, out / "l5s1", level="L5-S1", stage="annulus_only",
+                           direction="axial_rotation_right", moment_Nm=2.0)
+        MPI.COMM_WORLD.barrier()
+        root = ET.parse(feb).getroot()
+        parts = _parts(root)
+        assert "nucleus" not in parts and "annulus_posterior" in parts
+        assert root.find("Rigid").find("rigid_bc").findtext("rb") == "S1"
+        load = root.find("Rigid").find("rigid_load")
+        assert load.findtext("rb") == "L5" and load.findtext("dof") == "Rw"
+        assert float(load.findtext("value")) == -2000.0
+        assert {bc.findtext("rb") for bc in root.find("Boundary")} == {"L5", "S1"}
     finally:
         MPI.COMM_WORLD.barrier()
         if MPI.COMM_WORLD.rank == 0:
