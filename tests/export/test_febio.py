@@ -163,6 +163,8 @@ def test_fibre_directions_per_annulus_element(exported, mesh_counts, config):
         alpha_2 = np.degrees(np.arcsin(-f["fibre_2"][:, 2]))
         assert np.all((alpha_1 > lo - 0.5) & (alpha_1 < hi + 0.5))
         np.testing.assert_allclose(alpha_1, alpha_2, atol=1e-6)
+        # ... in one circumferential-axial plane: equal transverse components
+        np.testing.assert_allclose(f["fibre_1"][:, :2], f["fibre_2"][:, :2], atol=1e-9)
     assert total == sum(n for t, n in mesh_counts["cells"].items()
                         if T.decode(t)[1] in T.ANNULUS)
 
