@@ -42,7 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the pure moment at the end of the ramp, N*m (default 7.5)")
     parser.add_argument("--matrix", choices=list(MATRIX_LAWS), default="neo-hookean",
                         help="annulus matrix: neo-hookean (c1 only, the default for the "
-                             "comparison) or yeoh (the model's c1, c2, c3)")
+                             "comparison) or yeoh (the model's c1, c2, c3, written as c1, 2 c2, "
+                             "3 c3 for FEBio's Yeoh stress)")
     parser.add_argument("--bulk-MPa", type=float, default=None, dest="bulk_MPa",
                         help="FEBio's bulk modulus (penalty) of the incompressible annulus, MPa "
                              "(default 1000 times the sector's largest modulus)")

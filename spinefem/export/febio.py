@@ -20,18 +20,20 @@ Material mapping (spinefem energy -> FEBio 4 material; docs/theory.md section 2)
 =================  ===================================================  =====================
 spinefem           FEBio 4                                              agreement
 =================  ===================================================  =====================
-annulus matrix     ``Mooney-Rivlin`` c1, c2 = 0 (``--matrix            exact for c2 = c3 = 0
-(Yeoh c1, c2, c3)  neo-hookean``, the default) or ``Yeoh`` c1, c2, c3    (or exact, ``yeoh``)
-                   (``--matrix yeoh``), in an ``uncoupled solid
+annulus matrix     ``Mooney-Rivlin`` c1, c2 = 0 (``--matrix            exact for c2 = c3 = 0;
+(Yeoh c1, c2, c3)  neo-hookean``, the default) or ``Yeoh`` c1, 2 c2,     ``yeoh``: the stress
+                   3 c3 (``--matrix yeoh``), in an ``uncoupled solid    exact, the tangent not
                    mixture``
 annulus fibres     two ``fiber-exp-pow-uncoupled``: ksi = a1,           exact energy; fibre
 a1/(2 a2)[exp(a2   alpha = a2, beta = 2, fibre ``map`` per element       direction constant
 (I-1)^2) - 1]                                                           per element
-incompressibility  J = 1 by a pressure multiplier (Q1/P0)               penalty k of the
-                                                                        mixture (3-field hex8)
-nucleus            ``Mooney-Rivlin`` c1 = C10, c2 = 0, k = 2/D1         volumetric k/2 (ln J)^2
-                                                                        for k/2 (J-1)^2
-bony endplates     ``Mooney-Rivlin`` c1 = mu/2, c2 = 0, k = kappa       as the nucleus
+incompressibility  J = 1 by a pressure multiplier (Q1/P0)               penalty k/2 (J-1)^2 of
+                                                                        the mixture (3-field
+                                                                        hex8)
+nucleus            ``Mooney-Rivlin`` c1 = C10, c2 = 0, k = 2/D1,        exact
+                   ``pressure_model`` Abaqus: U = k/2 (J - 1)^2
+bony endplates     ``Mooney-Rivlin`` c1 = mu/2, c2 = 0, k = kappa,      exact
+                   ``pressure_model`` Abaqus
 swelling pre-step  not exported: the load starts from the unswollen     compare with
                    reference                                            ``--swelling-dT 0``
 =================  ===================================================  =====================
@@ -42,11 +44,17 @@ the isochoric invariant J^(-2/3) N.C.N, as spinefem does by default
 (``materials.annulus.isochoric_fibres = true``; the full invariant is not exported), and both
 switch the fibre off below I = 1. spinefem interpolates its nodal fibre field to each quadrature
 point; the export gives each element the direction at its centre (normalised), which converges
-to the same field under refinement. The neo-Hookean matrix is the default because FEBio's Yeoh
-tangent is inconsistent with its stress (Newton loses its quadratic rate); ``--matrix yeoh``
-exports the model's own law. The file it writes beside the .feb, ``spinefem_compare.toml``,
-is the configuration under which spinefem solves the same model (c2 = c3 = 0 for the
-neo-Hookean matrix).
+to the same field under refinement.
+
+The neo-Hookean matrix is the default because FEBio's ``Yeoh`` is not self-consistent
+(FEBioMech/FEYeoh.cpp): its energy is sum c_i (I1b - 3)^i, as spinefem's, but its stress uses
+dW/dI1b = sum c_i (I1b - 3)^(i - 1), without the factor i, and its tangent drops the factors
+again, so it is the derivative of neither (Newton loses its quadratic rate). ``--matrix yeoh``
+exports the model's own law by writing c_i as i c_i: FEBio's stress, which alone sets the
+equilibrium, is then spinefem's (its printed strain energy is not, nor its tangent).
+
+``spinefem_compare.toml``, written beside the .feb, is the configuration under which spinefem
+solves the same model (c2 = c3 = 0 for the neo-Hookean matrix).
 """
 
 from __future__ import annotations
@@ -73,6 +81,9 @@ MATRIX_LAWS = ("neo-hookean", "yeoh")
 #: Bulk modulus of an incompressible material in FEBio (its penalty), as a multiple of the
 #: largest modulus of that material (c1 or a1; MPa / MPa).
 BULK_RATIO = 1000.0
+#: FEBio's volumetric energy of uncoupled materials: "Abaqus", U = k/2 (J - 1)^2, spinefem's
+#: (FEBio's "default" is k/2 (ln J)^2).
+VOLUMETRIC = "Abaqus"
 #: Edge of the rigid hex that carries each rigid body (mm); it has no stiffness of its own.
 RIGID_CUBE_MM = 1.0
 #: dolfinx's hexahedron vertex order (lexicographic) to FEBio's hex8 order (counter-clockwise).
@@ -311,10 +322,15 @@ def _annulus_material(mat: ET.Element, part: str, config: Any, matrix: str,
     k = bulk_MPa if bulk_MPa is not None else BULK_RATIO * max(annulus.c1, coeff.a1)
     _sub(mat, "density", 1.0)
     _sub(mat, "k", k)
+    _sub(mat, "pressure_model", VOLUMETRIC)
     if matrix == "yeoh":
         ground = _sub(mat, "solid", type="Yeoh")
-        for name in ("c1", "c2", "c3"):
-            _sub(ground, name, getattr(annulus, name))
+        ground.append(ET.Comment(
+            f" spinefem: c1, c2, c3 = {_vec((annulus.c1, annulus.c2, annulus.c3))} MPa; FEBio's "
+            "Yeoh stress takes dW/dI1 = sum c_i (I1 - 3)^(i - 1), so c_i is written as i c_i "
+            "to give spinefem's stress "))
+        for i, name in enumerate(("c1", "c2", "c3"), start=1):
+            _sub(ground, name, i * getattr(annulus, name))
     else:
         ground = _sub(mat, "solid", type="Mooney-Rivlin")
         _sub(ground, "c1", annulus.c1)
@@ -351,13 +367,14 @@ def _materials(root: ET.Element, model: FebioModel, config: Any, matrix: str,
             kappa = mats.nucleus.bulk_modulus
             for name, value in (("density", 1.0), ("c1", mats.nucleus.C10), ("c2", 0.0),
                                 ("k", kappa if np.isfinite(kappa)
-                                 else BULK_RATIO * mats.nucleus.C10)):
+                                 else BULK_RATIO * mats.nucleus.C10),
+                                ("pressure_model", VOLUMETRIC)):
                 _sub(nucleus, name, value)
         elif "endplate" not in ids:
             endplate = material("endplate", "Mooney-Rivlin")
             ep = mats.endplate
             for name, value in (("density", 1.0), ("c1", ep.shear_modulus / 2), ("c2", 0.0),
-                                ("k", ep.bulk_modulus)):
+                                ("k", ep.bulk_modulus), ("pressure_model", VOLUMETRIC)):
                 _sub(endplate, name, value)
     for body, point in model.bodies.items():
         rigid = material(body, "rigid body")

@@ -193,6 +193,11 @@ def test_materials_carry_the_configuration(exported, config):
     assert float(nucleus.findtext("k")) == pytest.approx(config.materials.nucleus.bulk_modulus)
     endplate = mats["endplate"]
     assert float(endplate.findtext("k")) == pytest.approx(config.materials.endplate.bulk_modulus)
+    assert float(endplate.findtext("c1")) == pytest.approx(
+        config.materials.endplate.shear_modulus / 2)
+    # FEBio's "Abaqus" volumetric energy k/2 (J - 1)^2 is spinefem's
+    for name in ("nucleus", "endplate", "annulus_lateral_left"):
+        assert mats[name].findtext("pressure_model") == "Abaqus"
 
 
 def test_rigid_coupling_and_moment(exported, mesh_counts):
@@ -244,9 +249,11 @@ def test_yeoh_matrix_and_extension(config):
         root = ET.parse(feb).getroot()
         ground = root.find("Material").find("material[@name='annulus_posterior']/solid")
         assert ground.get("type") == "Yeoh"
-        for name in ("c1", "c2", "c3"):
+        # FEBio's Yeoh stress is 2 B sum c_i (I1 - 3)^(i - 1) (no factor i): c_i is written as
+        # i c_i, so that it is spinefem's dW/dI1 = c1 + 2 c2 x + 3 c3 x^2
+        for i, name in enumerate(("c1", "c2", "c3"), start=1):
             assert float(ground.findtext(name)) == pytest.approx(
-                getattr(config.materials.annulus, name))
+                i * getattr(config.materials.annulus, name))
         load = root.find("Rigid").find("rigid_load")
         assert load.findtext("dof") == "Rv" and float(load.findtext("value")) == -5000.0
         assert load_config(feb.parent / "spinefem_compare.toml").materials.annulus.c3 == \
