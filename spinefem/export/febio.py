@@ -599,7 +599,10 @@ def export_febio(config: Any, out: str | Path, level: str = "L4-L5", stage: str 
 
 def _report(model: FebioModel, feb: Path, level: str, stage: str, direction: str,
             moment_Nm: float, matrix: str) -> dict[str, Any]:
+    from spinefem.names import primary_index
+
     parts = model.parts()
+    axis, sign = primary_index(direction)
     return {
         "file": feb.name,
         "level": level, "stage": stage, "direction": direction, "moment_Nm": moment_Nm,
@@ -616,6 +619,7 @@ def _report(model: FebioModel, feb: Path, level: str, stage: str, direction: str
                          f"{direction} --moment-Nm {moment_Nm:g} --swelling-dT 0 "
                          "--config spinefem_compare.toml --out DIR"),
         "compare": "the rotation of the loaded rigid body at the end (FEBio: rigid_bodies.txt, "
-                   "quaternion qx, qy, qz, qw; angle 2 atan2(|q|, qw)) against rotation_deg at "
-                   f"{moment_Nm:g} N*m in spinefem's rom.csv",
+                   "quaternion q = (qx, qy, qz), qw; rotation vector 2 atan2(|q|, qw) q / |q|, "
+                   f"{'+' if sign > 0 else '-'}{'xyz'[axis]} component in degrees) against "
+                   f"rotation_deg at {moment_Nm:g} N*m in spinefem's rom.csv",
     }
