@@ -1,13 +1,17 @@
-"""Calibrate the L4-L5 model stage by stage to ROM curves and disc pressures.
+"""Calibrate the model stage by stage, as the seed paper did: L4-L5 on the step-wise data, then L5-S1.
 
-Stages from annulus_only to intact, each varying the parameters of the structure it adds (annulus
-a1/a2 scales, swelling dT, each ligament's scale, the five facet springs and, with --facet-gaps,
-their gaps), the earlier ones frozen; a stage without data keeps its starting values, which (by
-default) are then varied at the next stage with data. Shipped data: the L4-L5 disc alone (Han 2010)
-with the nucleus pressure under 2000 N (Adams 1996) and unloaded (Wilke 1999) at the disc stage;
-the intact L4-L5 ROM at 10 N*m (Yamamoto 1989). The ROM is computed in rotation control, the moment
-read out and the rotation interpolated at the target moments. The cases of one evaluation
-(directions, pressure) run at the same time on the available ranks.
+Stages from annulus_only to intact, each varying the parameters of the structures it adds
+(annulus fibre and matrix scales, swelling dT, each ligament's force factor, the ITL with the
+five facet springs and, with --facet-gaps, their gaps), the earlier ones frozen; then L5-S1, its
+five facet springs alone. Shipped data: each L4-L5 stage's condition of the step-wise reduction
+(Heuer 2007: ROM at 2.5-10 N*m in four directions, from the stage's own neutral position) and the
+nucleus pressure under flexion (Heuer 2007b); at the disc stage also the pressure under 2000 N
+(Adams 1996) and unloaded (Wilke 1999); at L5-S1 Panjabi 1994 (10 N*m, 100 N follower preload)
+and Guan 2007. Each miss counts in units of its tolerance (max(0.5 deg, 25 %), max(0.05 MPa,
+30 %), one SD at L5-S1). A ligament's factor keeps its curve within Pintar 1992's corridor
+(mean +- 2 SD). The ROM is computed in rotation control, the moment read out and the rotation
+interpolated at the target moments. The cases of one evaluation (directions, pressure) run at
+the same time on the available ranks.
 
 Writes DIR/calibrated.toml (overlay: [values.*] and [provenance]), DIR/config.toml (the fitted
 values for --config, with provenance comments), DIR/report.md and DIR/fit_<stage>.png (before
@@ -47,12 +51,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ROM data (format of spinefem/data/rom_*.csv), for STAGE or with "
                              "a stage column; may be repeated")
     parser.add_argument("--no-shipped", action="store_true",
-                        help="do not use the shipped ROM data (only --data)")
+                        help="do not use the shipped step-wise and L5-S1 data (only --data)")
     parser.add_argument("--min-moment-Nm", type=float, default=0.0, metavar="M",
-                        help="fit only ROM points at moments >= M (e.g. 2.5: outside the "
-                             "neutral zone; default 0: every point)")
+                        help="fit only the --data ROM points at moments >= M (e.g. 2.5: "
+                             "outside the neutral zone; default 0: every point; the shipped "
+                             "step-wise points are those at 2.5-10 N*m)")
     parser.add_argument("--no-pressure", action="store_true",
-                        help="do not fit the nucleus pressure targets at the disc stage")
+                        help="do not fit nucleus pressures (under flexion, under 2000 N, "
+                             "unloaded)")
     parser.add_argument("--budget", type=int, default=20,
                         help="evaluations per stage (a hard limit; default 20)")
     parser.add_argument("--tol", type=float, default=1e-3,
