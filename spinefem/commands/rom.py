@@ -2,7 +2,9 @@
 
 Swells the discs (the pre-step), then loads the cranial vertebra in each direction, with the
 caudal vertebra fixed: L4-L5 (L5 fixed, L4 loaded), L5-S1 (S1 fixed, L5 loaded) or L4-S1
-(S1 fixed, L4 loaded, the ROM of each level reported). Every converged increment is recorded,
+(S1 fixed, L4 loaded, the ROM of each level reported). --preload N ramps an axial follower
+compression of N newtons after the swelling and holds it while the moments ramp; the rotations
+are then measured from the preloaded position. Every converged increment is recorded,
 including 1, 2.5, 5, 7.5 and 10 N*m in moment control. Directions run at the same time on the
 available ranks (one direction per rank).
 
@@ -15,15 +17,16 @@ spinefem.mechanics.symmetry); otherwise both sides are solved. Of a pair, the si
 --directions is solved. Derived cases say "mirrored_from" and summary.json lists them under
 "mirrored". --no-mirror solves every direction.
 
-Writes DIR/rom.csv (level,direction,stage,moment_Nm,rotation_deg,coupled_*), DIR/summary.json
-(ROM at the peak moment, neutral zones, provenance), DIR/rom.png (curves with the experimental
+Writes DIR/rom.csv (level,direction,stage,moment_Nm,rotation_deg,coupled_*,idp_MPa: the level's
+nucleus pressure at each increment), DIR/summary.json (ROM at the peak moment, neutral zones,
+the preload, provenance), DIR/rom.png (curves with the experimental
 points and their sources) and DIR/cases/*.json (each direction as it goes, with the model's
 state at its last pure-moment mark in DIR/cases/DIRECTION.stateN/). --resume keeps the completed
 directions and continues an interrupted one from its last mark (moment control, the same number
 of ranks per direction; otherwise that direction starts again). --resume with other options
-(segment, stage, moment, control, refinement, swelling) or another configuration (the values
---config resolves to) than a stored direction is an error (exit code 2); other --directions
-only add or leave out directions.
+(segment, stage, moment, control, refinement, swelling, preload) or another configuration (the
+values --config resolves to) than a stored direction is an error (exit code 2); other
+--directions only add or leave out directions.
 """
 
 from __future__ import annotations
@@ -34,10 +37,11 @@ from spinefem.io.experiments import DIRECTIONS
 from spinefem.names import SEGMENTS, STAGES
 
 
-def add_load_options(parser: argparse.ArgumentParser) -> None:
+def add_load_options(parser: argparse.ArgumentParser, directions: str = "all") -> None:
     """The pure-moment loading options shared by ``rom`` and ``stepwise``."""
-    parser.add_argument("--directions", default="all",
-                        help=f"comma-separated directions or 'all' ({', '.join(DIRECTIONS)})")
+    parser.add_argument("--directions", default=directions,
+                        help=f"comma-separated directions or 'all' ({', '.join(DIRECTIONS)}; "
+                             f"default {directions})")
     parser.add_argument("--moment-Nm", type=float, default=10.0, dest="moment_Nm",
                         help="peak pure moment in N*m (default 10)")
     parser.add_argument("--control", choices=["moment", "rotation"], default="moment",
@@ -59,6 +63,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stage", choices=list(STAGES), default="intact",
                         help="stage of the step-wise protocol (default intact)")
     add_load_options(parser)
+    parser.add_argument("--preload", type=float, default=0.0, metavar="N",
+                        help="axial follower compression in N applied after the swelling and "
+                             "held constant while the moments ramp (e.g. 100, as Panjabi et "
+                             "al. 1994 tested L5-S1); rotations from the preloaded position "
+                             "(default 0: none)")
     parser.add_argument("--experiments", metavar="CSV", action="append", default=[],
                         help="additional experimental ROM data to plot (format of "
                              "spinefem/data/rom_*.csv); may be repeated")
@@ -86,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
     study = RomStudy(config, segment=args.segment, stage=args.stage, directions=directions,
                      moment_Nm=args.moment_Nm, control=args.control,
                      max_rotation_deg=args.max_rotation_deg, refine=args.refine,
-                     swelling_dT=args.swelling_dT, experiments=experiments,
+                     swelling_dT=args.swelling_dT, preload_N=args.preload,
+                     experiments=experiments,
                      mirror=getattr(args, "mirror", True))
     study.run(args.out, force=args.force, resume=args.resume)
     study.print_table()

@@ -1,5 +1,9 @@
 """The range-of-motion study: the swelling pre-step, then a pure-moment ramp per direction.
 
+With ``preload_N`` > 0 an axial follower compression of that many newtons is ramped after the
+swelling and held, constant, while the moment ramps (Panjabi et al. 1994 tested L5-S1 with a
+100 N preload); the rotations are measured from the preloaded equilibrium.
+
 Each direction is one case (:class:`RomCase`, ``DIR/cases/DIRECTION.json``) on its own group of
 ranks; the curves, the ROM at the peak and the neutral zones are those of
 :mod:`spinefem.measures.rom`, the figure that of :mod:`spinefem.plots.rom`.
@@ -30,7 +34,10 @@ from spinefem.study.store import CaseStore
 
 log = logging.getLogger(__name__)
 
-__all__ = ["RomCase", "RomStudy", "mirrored_case"]
+__all__ = ["MAX_PRELOAD_N", "RomCase", "RomStudy", "mirrored_case"]
+
+#: The largest axial preload (N) a ROM study accepts.
+MAX_PRELOAD_N = 5000.0
 
 
 # ------------------------------------------------------------------------------------------------
@@ -46,7 +53,8 @@ class RomCase:
     pure-moment mark is (``state_dir``, ``n_states``, ``progress``) or None. Once complete: the
     swollen state (``swelling``), the solver's counts and times, and, when the case checked
     the model, ``mirror_symmetric`` and ``mirror_reason``; a case derived by reflection names
-    its source in ``mirrored_from``.
+    its source in ``mirrored_from``; with a preload, ``preloaded``: the state at the end of the
+    preload ramp (the neutral position of the moment ramp).
     """
 
     direction: str
@@ -63,6 +71,7 @@ class RomCase:
     mirror_symmetric: bool | None = None
     mirror_reason: str | None = None
     mirrored_from: str | None = None
+    preloaded: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The record as written (the keys in the order of the files)."""
@@ -80,6 +89,8 @@ class RomCase:
             out.update(mirror_symmetric=self.mirror_symmetric, mirror_reason=self.mirror_reason)
         if self.mirrored_from is not None:
             out.update(mirrored_from=self.mirrored_from, timings=self.timings)
+        if self.preloaded is not None:
+            out["preloaded"] = self.preloaded
         return out
 
     @classmethod
@@ -107,6 +118,7 @@ def mirrored_case(case: RomCase) -> RomCase:
                    mirrored_from=case.direction,
                    states=tuple(mirror_state(s) for s in case.states),
                    swelling=mirror_state(case.swelling) if case.swelling else case.swelling,
+                   preloaded=mirror_state(case.preloaded) if case.preloaded else None,
                    newton_iterations=0, seconds=0.0, timings={})
 
 
@@ -170,6 +182,10 @@ class RomStudy(Study):
     group's model once); if any group finds it is not, the other sides are solved as well. A
     derived case carries ``"mirrored_from": SOURCE``; the summary lists them under
     ``"mirrored"``.
+
+    ``preload_N``: an axial follower compression (N) ramped after the swelling and held while
+    the moment ramps; the rotations are measured from the preloaded equilibrium. 0 (default):
+    no preload step at all.
     """
 
     config: Any
@@ -181,6 +197,7 @@ class RomStudy(Study):
     max_rotation_deg: float = 20.0
     refine: int | None = None
     swelling_dT: float | None = None
+    preload_N: float = 0.0
     experiments: Sequence[RomPoint] = ()
     mirror: bool = True
     curves: list[RomCurve] = field(default_factory=list)
@@ -210,6 +227,9 @@ class RomStudy(Study):
             raise InputError(f"--max-rotation-deg {self.max_rotation_deg:g} is out of range "
                              "(0, 45] deg")
         parse_swelling_dT(self.swelling_dT)
+        if not 0 <= self.preload_N <= MAX_PRELOAD_N:
+            raise InputError(f"--preload {self.preload_N:g} is out of range "
+                             f"[0, {MAX_PRELOAD_N:g}] N (an axial follower compression)")
 
     @property
     def params(self) -> dict[str, Any]:
@@ -217,7 +237,8 @@ class RomStudy(Study):
 
         Not the directions (a case is one of them), ``mirror`` (:meth:`run` solves a derived case
         again under --no-mirror) or the experiments (only plotted); ``max_rotation_deg`` only
-        under rotation control, the only one it changes.
+        under rotation control, the only one it changes; ``preload_N`` only when there is one
+        (so that the records of a run without a preload read the same as before it existed).
         """
         from spinefem.study.store import config_sha256
 
@@ -225,6 +246,7 @@ class RomStudy(Study):
                 "control": self.control,
                 "max_rotation_deg": self.max_rotation_deg if self.control == "rotation" else None,
                 "refine": self.refine, "swelling_dT": self.swelling_dT,
+                **({"preload_N": self.preload_N} if self.preload_N else {}),
                 "config_sha256": config_sha256(self.config)}
 
     def case_names(self) -> list[str]:
@@ -237,14 +259,24 @@ class RomStudy(Study):
 
     # -------------------------------------------------------------- one direction
     def _model(self, comm: Any, cache: dict, check_mirror: bool) -> Any:
-        """The group's swollen model (built on the first call), back at the swollen state."""
+        """The group's swollen (and preloaded) model, built on the first call, back at neutral.
+
+        The preload is a follower compression ramped after the swelling; its magnitude stays on
+        the followers through every moment ramp (only the moments are ramped), and the
+        preloaded equilibrium is the neutral position the rotations are measured from.
+        """
         from spinefem.segment import Segment
 
         if "segment" not in cache:
             seg = Segment(self.config, segment=self.segment, stage=self.stage, comm=comm,
                           refine=self.refine)
             swell = seg.swell(self.swelling_dT)
-            cache.update(segment=seg, neutral=seg.solver.z.copy(), swell=swell[-1].to_dict())
+            preloaded = None
+            if self.preload_N:
+                preloaded = seg.compression(self.preload_N, follower=True)[-1].to_dict()
+                seg.set_neutral()
+            cache.update(segment=seg, neutral=seg.solver.z.copy(), swell=swell[-1].to_dict(),
+                         preloaded=preloaded)
         seg = cache["segment"]
         if check_mirror and "mirror" not in cache:
             from spinefem.mechanics.symmetry import model_is_mirror_symmetric
@@ -294,7 +326,7 @@ class RomStudy(Study):
                          dofs=seg.dofs, newton_iterations=seg.solver.total_iterations - its0,
                          increments=len(states), seconds=time.perf_counter() - start,
                          timings=seg.solver.timings(), mirror_symmetric=mirror[0],
-                         mirror_reason=mirror[1])
+                         mirror_reason=mirror[1], preloaded=cache["preloaded"])
         store.complete(direction, result)
         return result
 
@@ -374,7 +406,8 @@ class RomStudy(Study):
                 for s in res.states:
                     rot = np.asarray(s["level_rotation_deg"][level])
                     coupled = tuple(float(r) if k != index else 0.0 for k, r in enumerate(rot))
-                    curve.add(sign * s["applied_moment_Nm"][index], sign * rot[index], coupled)
+                    curve.add(sign * s["applied_moment_Nm"][index], sign * rot[index], coupled,
+                              (s.get("idp_MPa") or {}).get(level))
                 curves.append(curve)
         return curves
 
@@ -401,6 +434,9 @@ class RomStudy(Study):
             "case_seconds": {r.direction: round(r.seconds, 2) for r in results},
             "wall_time_s": round(wall, 2),
             "swelling": {"idp_MPa": swelling.get("idp_MPa")},
+            "preload_N": self.preload_N,
+            **({"preloaded": {"idp_MPa": (first.preloaded or {}).get("idp_MPa")}}
+               if self.preload_N and first is not None else {}),
             **provenance(self.config, mesh={"dofs": dofs,
                                             "refine": self.refine or self.config.mesh.refine}),
             "mirrored": {d: self.cases[d].mirrored_from for d in self.directions
@@ -415,12 +451,17 @@ class RomStudy(Study):
         header, rows = rom_table(self.curves)
         atomic_write_csv(path / "rom.csv", header, rows,
                          comments=[f"spinefem rom: segment {self.segment}, stage {self.stage}, "
-                                   f"{self.control} control; see summary.json for provenance",
+                                   f"{self.control} control{self._preload_text()}; see "
+                                   "summary.json for provenance",
                                    "moment_Nm: applied moment about the primary axis; "
                                    "rotation_deg: cranial relative to caudal vertebra"])
         atomic_write_json(path / "summary.json", self.summary)
         plot_rom(self.curves, [*shipped_rom(self.stage), *self.experiments], path / "rom.png",
-                 title=f"{self.segment} {self.stage}: spinefem vs experiments")
+                 title=f"{self.segment} {self.stage}{self._preload_text()}: spinefem vs "
+                       "experiments")
+
+    def _preload_text(self) -> str:
+        return f", {self.preload_N:g} N follower preload" if self.preload_N else ""
 
     def comparison(self) -> list[tuple[str, str, float, float | None, str]]:
         """(level, direction, model ROM, experimental ROM or None, source) at the peak moment."""
@@ -445,7 +486,8 @@ class RomStudy(Study):
         from rich.console import Console
         from rich.table import Table
 
-        table = Table(title=f"ROM at {self.moment_Nm:g} N*m: {self.segment} {self.stage}")
+        table = Table(title=f"ROM at {self.moment_Nm:g} N*m: {self.segment} {self.stage}"
+                            f"{self._preload_text()}")
         for col in ("level", "direction", "model (deg)", "experiment (deg)", "difference"):
             table.add_column(col)
         sources = []

@@ -88,7 +88,9 @@ def read_rom_csv(path: str | Path) -> list[RomCurve]:
         key = (row["level"], row["direction"], row["stage"])
         c = curves.setdefault(key, RomCurve(*key))
         cx, cy, cz = (float(row.get(f"coupled_{a}_deg", 0.0) or 0.0) for a in "xyz")
-        c.add(float(row["moment_Nm"]), float(row["rotation_deg"]), (cx, cy, cz))
+        idp = row.get("idp_MPa") or None  # empty without a nucleus, absent in older tables
+        c.add(float(row["moment_Nm"]), float(row["rotation_deg"]), (cx, cy, cz),
+              None if idp is None else float(idp))
     return list(curves.values())
 
 

@@ -97,3 +97,57 @@ def test_resume_continues_an_interrupted_direction_from_its_last_mark(mpi_tmp_pa
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
     assert (mpi_tmp_path / "cut" / "rom.csv").read_text() == \
         (mpi_tmp_path / "ref" / "rom.csv").read_text()
+
+
+def test_preload_out_of_range_is_an_input_error():
+    from spinefem.config import load_config
+    from spinefem.errors import InputError
+    from spinefem.study.rom import RomStudy
+
+    cfg = load_config(Path(__file__).parents[1] / "data" / "coarse.toml")
+    for bad in (-1.0, 1e5):
+        with pytest.raises(InputError, match="--preload"):
+            RomStudy(cfg, preload_N=bad)
+    assert "preload_N" not in RomStudy(cfg).params  # records without a preload read as before
+    assert RomStudy(cfg, preload_N=100.0).params["preload_N"] == 100.0
+
+
+def test_preload_is_held_while_the_moment_ramps():
+    """A 300 N follower preload on the disc alone: the disc carries it at the end of the moment
+    ramp (the reaction of the disc on L4 balances the follower), the nucleus pressure is higher
+    all along, the ROM differs, and the summary records it."""
+    from mpi4py import MPI
+
+    from spinefem.config import load_config
+    from spinefem.study.rom import RomStudy
+    from spinefem.study.store import CaseStore
+
+    cfg = load_config(Path(__file__).parents[1] / "data" / "coarse.toml")
+    comm = MPI.COMM_WORLD
+    preload = 300.0
+    out = {}
+    for force in (0.0, preload):
+        study = RomStudy(cfg, segment="L4-L5", stage="disc", directions=["flexion"],
+                         moment_Nm=2.5, preload_N=force)
+        cache: dict = {}
+        case = study.run_case("flexion", comm, cache, CaseStore(None, study.params, comm))
+        seg = cache["segment"]
+        assert [f.magnitude for f in seg.followers] == [force]
+        # the disc's force on L4 (the only other load on it is the follower: no ligaments,
+        # no facets at this stage) carries the axial load at the last, pure-moment state
+        disc_force = seg.coupling.body_force_breakdown()["L4"]["disc"][:3]
+        assert np.linalg.norm(disc_force) == pytest.approx(force, rel=1e-6, abs=1e-6)
+        study.cases = {"flexion": case}
+        study.collect(0.0, comm.size)
+        out[force] = (case, study.summary)
+    (plain, s0), (loaded, s1) = out[0.0], out[preload]
+    assert s0["preload_N"] == 0.0 and "preloaded" not in s0 and plain.preloaded is None
+    assert s1["preload_N"] == preload
+    assert s1["preloaded"]["idp_MPa"]["L4-L5"] > s0["swelling"]["idp_MPa"]["L4-L5"] + 0.05
+    assert loaded.to_json()["preloaded"]["idp_MPa"] == loaded.preloaded["idp_MPa"]
+    # the same moments recorded; rotations from the preloaded position differ
+    assert [s["load"] for s in plain.states][-1] == [s["load"] for s in loaded.states][-1]
+    rom0, rom1 = s0["rom_deg"]["L4-L5"]["flexion"], s1["rom_deg"]["L4-L5"]["flexion"]
+    assert abs(rom1 - rom0) > 0.01 * rom0, (rom0, rom1)
+    assert all(b["idp_MPa"]["L4-L5"] > a["idp_MPa"]["L4-L5"]
+               for a, b in zip(plain.states[-1:], loaded.states[-1:], strict=True))
