@@ -1,17 +1,24 @@
 """Step-wise protocol: range of motion at every stage, from the annulus alone to the intact segment.
 
 Runs ``spinefem rom`` for each stage of the protocol (annulus_only, disc, ALL, PLL, facets, CL,
-LF, ISL, SSL, intact, or the --stages given) on the L4-L5 segment (L5 fixed, L4 loaded), each
-swollen first, every direction to --moment-Nm. The directions of a stage run at the same time on
-the available ranks.
+LF, ISL, intact; SSL is another name of intact; or the --stages given) on the L4-L5 segment (L5
+fixed, L4 loaded), each swollen first, every direction to --moment-Nm. Each stage is one
+condition of the step-wise experiments of Heuer et al. 2007 (J Biomech 40:271 and 40:795), the
+data every stage is compared with, in the four directions they tabulate (the default
+--directions). The directions of a stage run at the same time on the available ranks.
 
-Writes DIR/rom.csv (level,direction,stage,moment_Nm,rotation_deg,coupled_*; all stages),
-DIR/summary.json (ROM at the peak moment by stage, level and direction, neutral zones, the
-stage-order check, model against experiment, provenance), DIR/stepwise_DIRECTION.png (one curve
-per stage with the experimental points: shipped for disc and intact, more with --experiments)
-and DIR/stages/STAGE/ (each stage's complete rom result; --resume continues from them, as
-``spinefem rom --resume`` does). --resume with other options or another configuration (the
-values --config resolves to) than a stored stage is an error (exit code 2), before any stage runs.
+Writes DIR/rom.csv (level,direction,stage,moment_Nm,rotation_deg,coupled_*,idp_MPa; all
+stages), DIR/summary.json (ROM at the peak moment by stage, level and direction, neutral zones,
+the stage-order check, model against experiment, the step-wise acceptance: Heuer ROM at 2.5-10
+N*m within max(0.5 deg, 25 %) for >= 90 % of the points, the intact range, ROM never lower
+after removing a structure, flexion pressure within 30 % or 0.05 MPa; provenance),
+DIR/stepwise_DIRECTION.png (one curve per stage with the Heuer medians, from each stage's own
+neutral position, and the points of --experiments), DIR/stepwise_rom.png (ROM at the peak per
+stage against the medians and the intact range), DIR/stepwise_idp.png (nucleus pressure under
+flexion and extension per stage against Heuer et al. 2007b) and DIR/stages/STAGE/ (each
+stage's complete rom result; --resume continues from them, as ``spinefem rom --resume`` does).
+--resume with other options or another configuration (the values --config resolves to) than a
+stored stage is an error (exit code 2), before any stage runs.
 """
 
 from __future__ import annotations
@@ -21,6 +28,9 @@ import argparse
 from spinefem.commands.rom import add_load_options
 from spinefem.names import SEGMENTS, STAGES
 
+#: The directions Heuer et al. 2007 tabulate (spinefem.study.stepwise.HEUER_DIRECTIONS).
+DEFAULT_DIRECTIONS = "flexion,extension,lateral_bending_right,axial_rotation_left"
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``spinefem stepwise``."""
@@ -28,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="segment (default L4-L5, as in the seed paper)")
     parser.add_argument("--stages", default="all",
                         help=f"comma-separated stages or 'all' ({', '.join(STAGES)})")
-    add_load_options(parser)
+    add_load_options(parser, directions=DEFAULT_DIRECTIONS)
     parser.add_argument("--experiments", metavar="CSV", action="append", default=[],
                         help="experimental ROM data with a stage column (format of "
                              "spinefem/data/rom_*.csv); may be repeated")
@@ -56,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     from spinefem.io.experiments import load_rom_csv
     from spinefem.names import parse_directions
     from spinefem.study.stepwise import StepwiseStudy
+    from spinefem.validation.stepwise import evaluate_stepwise
 
     config = load_config(args.config)
     experiments = [p for path in args.experiments for p in load_rom_csv(path)]
@@ -63,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
                           directions=parse_directions(args.directions),
                           moment_Nm=args.moment_Nm, control=args.control,
                           max_rotation_deg=args.max_rotation_deg, refine=args.refine,
-                          swelling_dT=args.swelling_dT, experiments=experiments)
+                          swelling_dT=args.swelling_dT, experiments=experiments,
+                          acceptance=evaluate_stepwise)
     study.run(args.out, force=args.force, resume=args.resume)
     return 0

@@ -1,16 +1,27 @@
 """The step-wise protocol: range of motion at every stage, from the annulus alone to intact.
 
-The seed paper calibrated L4-L5 stage by stage (its Figs. 5-6): the annulus alone, then the
-nucleus, each ligament, the facets, up to the intact segment. :class:`StepwiseStudy` runs one
-:class:`spinefem.study.rom.RomStudy` per stage (each stage's directions run at the same time on the
-available ranks) into ``DIR/stages/STAGE/`` and gathers the curves:
+The seed paper calibrated L4-L5 stage by stage (its Figs. 5-6, 9) on the step-wise experiments of
+Heuer et al. 2007: the annulus alone, then the nucleus, each ligament, the vertebral arches, up to
+the intact segment (:data:`spinefem.names.STAGES`, each stage one experimental condition).
+:class:`StepwiseStudy` runs one :class:`spinefem.study.rom.RomStudy` per stage (each stage's
+directions run at the same time on the available ranks) into ``DIR/stages/STAGE/`` and gathers
+the curves:
 
-- ``DIR/rom.csv``: ``level,direction,stage,moment_Nm,rotation_deg,coupled_*_deg``, all stages;
+- ``DIR/rom.csv``: ``level,direction,stage,moment_Nm,rotation_deg,coupled_*_deg,idp_MPa``, all
+  stages;
 - ``DIR/summary.json``: ROM at the peak moment by stage, level and direction, neutral zones, the
-  stage-order check (adding a structure must not increase the ROM), model against experiment
-  where data are given, provenance;
-- ``DIR/stepwise_DIRECTION.png``: one figure per direction, one curve per stage, with the
-  experimental points (shipped: ``disc`` and ``intact``; more with ``experiments``).
+  stage-order check (adding a structure must not increase the ROM), model against experiment at
+  every experimental moment, the step-wise acceptance when ``acceptance`` is given (``spinefem
+  stepwise`` gives :func:`spinefem.validation.stepwise.evaluate_stepwise`), provenance;
+- ``DIR/stepwise_DIRECTION.png``: one figure per direction, one curve per stage, with the Heuer
+  et al. 2007 medians (from each stage's own neutral position) and the user's points;
+- ``DIR/stepwise_rom.png``: ROM at the peak moment per stage, model against the medians, with
+  the intact specimens' range;
+- ``DIR/stepwise_idp.png``: the nucleus pressure against the moment under flexion and extension
+  per stage, with Heuer et al. 2007b.
+
+By default the four directions Heuer et al. tabulate run (flexion, extension,
+lateral_bending_right, axial_rotation_left).
 
 Each stage directory is a complete ``spinefem rom`` result (its own rom.csv, summary.json,
 rom.png and cases/), so ``resume`` continues a killed study direction by direction.
@@ -20,24 +31,34 @@ from __future__ import annotations
 
 import itertools
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from spinefem.io.experiments import DIRECTIONS, STAGES, RomPoint
+from spinefem.io.experiments import STAGES, RomPoint
 from spinefem.measures.rom import RomCurve, rom_table, rotation_at
-from spinefem.plots.stepwise import plot_stepwise
+from spinefem.plots.stepwise import plot_stepwise, plot_stepwise_idp, plot_stepwise_rom
 from spinefem.study.base import Run, Study
 
 log = logging.getLogger(__name__)
 
-__all__ = ["StepwiseStudy", "compare_with_experiments", "plot_stepwise", "stage_order_check"]
+__all__ = ["HEUER_DIRECTIONS", "ORDER_RTOL", "StepwiseStudy", "compare_with_experiments",
+           "heuer_points", "plot_stepwise", "stage_order_check"]
 
+#: The directions Heuer et al. 2007 tabulate (the study's default).
+HEUER_DIRECTIONS = ("flexion", "extension", "lateral_bending_right", "axial_rotation_left")
 #: Relative slack (of the larger ROM) allowed by the stage-order check, for solver tolerances.
 ORDER_RTOL = 1e-3
+
+
+def heuer_points(stage: str) -> list[RomPoint]:
+    """Heuer et al. 2007 points of ``stage``, from the stage's own neutral position."""
+    from spinefem.io.reference import heuer_rom
+
+    return [p.rom_point() for p in heuer_rom() if p.stage == stage]
 
 
 def compare_with_experiments(curves: Sequence[RomCurve], points: Sequence[RomPoint],
@@ -90,19 +111,24 @@ class StepwiseStudy(Study):
     """The step-wise protocol (see ``spinefem stepwise --help``): one ROM study per stage.
 
     ``experiments``: extra experimental points (any stages; each stage's points are plotted
-    with it). The shipped data (:func:`spinefem.io.experiments.shipped_rom`) are always added.
+    with it). The points of Heuer et al. 2007 (:func:`heuer_points`) are always added.
+    ``acceptance``: evaluates the curves of every stage into a verdict with ``to_json()``,
+    ``lines`` and ``sources`` (:func:`spinefem.validation.stepwise.evaluate_stepwise`, which
+    ``spinefem stepwise`` gives; the validation layer sits above the studies), written to the
+    summary under ``"acceptance"``.
     """
 
     config: Any
     segment: str = "L4-L5"
     stages: Sequence[str] = STAGES
-    directions: Sequence[str] = DIRECTIONS
+    directions: Sequence[str] = HEUER_DIRECTIONS
     moment_Nm: float = 10.0
     control: str = "moment"
     max_rotation_deg: float = 20.0
     refine: int | None = None
     swelling_dT: float | None = None
     experiments: Sequence[RomPoint] = ()
+    acceptance: Callable[[Sequence[RomCurve]], Any] | None = None
     curves: list[RomCurve] = field(default_factory=list)
     summary: dict[str, Any] = field(default_factory=dict)
     studies: dict[str, Any] = field(default_factory=dict)
@@ -126,13 +152,12 @@ class StepwiseStudy(Study):
                         directions=self.directions, moment_Nm=self.moment_Nm,
                         control=self.control, max_rotation_deg=self.max_rotation_deg,
                         refine=self.refine, swelling_dT=self.swelling_dT,
-                        experiments=[p for p in self.experiments if p.stage == stage])
+                        experiments=[*heuer_points(stage),
+                                     *(p for p in self.experiments if p.stage == stage)])
 
     def all_experiments(self) -> list[RomPoint]:
-        """The shipped points of the stages run, then the user's."""
-        from spinefem.io.experiments import shipped_rom
-
-        return [*(p for s in self.stages for p in shipped_rom(s)),
+        """The Heuer et al. 2007 points of the stages run, then the user's."""
+        return [*(p for s in self.stages for p in heuer_points(s)),
                 *(p for p in self.experiments if p.stage in self.stages)]
 
     @property
@@ -184,13 +209,16 @@ class StepwiseStudy(Study):
         rom = {s: st.summary["rom_deg"] for s, st in self.studies.items()}
         nz = {s: st.summary["neutral_zone_deg"] for s, st in self.studies.items()}
         exps = self.all_experiments()
+        verdict = self.acceptance(self.curves) if self.acceptance is not None else None
         self.summary = {
             "rom_deg": rom, "neutral_zone_deg": nz, "peak_moment_Nm": self.moment_Nm,
             "segment": self.segment, "stages": list(self.stages),
             "directions": list(self.directions), "control": self.control,
             "stage_order_violations": stage_order_check(rom, self.stages),
             "model_vs_experiment": compare_with_experiments(self.curves, exps),
-            "experiment_sources": sorted({p.source for p in exps}),
+            "experiment_sources": sorted({*(p.source for p in exps),
+                                          *(verdict.sources if verdict is not None else ())}),
+            **({"acceptance": verdict.to_json()} if verdict is not None else {}),
             "dofs": {s: st.summary.get("dofs") for s, st in self.studies.items()},
             "ranks": ranks,
             "newton_iterations": {s: st.summary.get("newton_iterations")
@@ -208,10 +236,20 @@ class StepwiseStudy(Study):
             log.warning("ROM rises from %s to %s in %s %s: %.3f -> %.3f deg",
                         v["stage_before"], v["stage_after"], v["level"], v["direction"],
                         v["rom_before_deg"], v["rom_after_deg"])
+        for line in verdict.lines if verdict is not None else ():
+            log.info("step-wise acceptance %s: %s (%s): %s", line.name, line.text, line.target,
+                     {True: "pass", False: "fail", None: "not run"}[line.passed])
 
     def write(self, path: Path) -> None:
-        """Write rom.csv, summary.json and one stepwise_DIRECTION.png per direction (rank 0)."""
+        """Write rom.csv, summary.json and the figures of :meth:`figures` (rank 0)."""
         from spinefem.io.outputs import atomic_write_csv, atomic_write_json
+        from spinefem.io.reference import (
+            HEUER_IDP,
+            HEUER_ROM,
+            heuer_pressure,
+            heuer_rom,
+            source_of,
+        )
 
         header, rows = rom_table(self.curves)
         atomic_write_csv(path / "rom.csv", header, rows,
@@ -219,14 +257,21 @@ class StepwiseStudy(Study):
                                    f"{' '.join(self.stages)}, {self.control} control; see "
                                    "summary.json for provenance",
                                    "moment_Nm: applied moment about the primary axis; "
-                                   "rotation_deg: cranial relative to caudal vertebra"])
+                                   "rotation_deg: cranial relative to caudal vertebra, "
+                                   "idp_MPa: the level's nucleus pressure (empty: no nucleus)"])
         atomic_write_json(path / "summary.json", self.summary)
         exps = self.all_experiments()
+        title = f"{self.segment} step-wise protocol, {self.control} control"
         for direction in self.directions:
             plot_stepwise(self.curves, exps, direction, path / f"stepwise_{direction}.png",
-                          title=f"{self.segment} step-wise protocol, {self.control} control, "
-                                f"to {self.moment_Nm:g} N m")
+                          title=f"{title}, to {self.moment_Nm:g} N m")
+        plot_stepwise_rom(self.curves, heuer_rom(), self.directions, self.moment_Nm,
+                          path / "stepwise_rom.png", source_of(HEUER_ROM),
+                          title=f"{title}: ROM at {self.moment_Nm:g} N m per stage")
+        plot_stepwise_idp(self.curves, heuer_pressure(), path / "stepwise_idp.png",
+                          source_of(HEUER_IDP), title=f"{title}: nucleus pressure")
 
     def figures(self, path: str | Path) -> list[Path]:
         """The figure files :meth:`write` makes in ``path``."""
-        return [Path(path) / f"stepwise_{d}.png" for d in self.directions]
+        return [*(Path(path) / f"stepwise_{d}.png" for d in self.directions),
+                Path(path) / "stepwise_rom.png", Path(path) / "stepwise_idp.png"]
