@@ -73,8 +73,10 @@ def run_missing(config: Any, out: Path, results: list[Result], directions: Seque
         from spinefem.study.stepwise import StepwiseStudy
 
         log.info("report: running the step-wise protocol")
-        StepwiseStudy(config, directions=directions, moment_Nm=moment_Nm,
-                      refine=refine).run(runs / "stepwise", force=True)
+        from spinefem.validation.stepwise import evaluate_stepwise
+
+        StepwiseStudy(config, directions=directions, moment_Nm=moment_Nm, refine=refine,
+                      acceptance=evaluate_stepwise).run(runs / "stepwise", force=True)
         new.extend(find_results([runs / "stepwise"]))
     if not any(r.kind == "ligaments" for r in results):
         from mpi4py import MPI
@@ -161,7 +163,13 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def _stepwise_section(r: Result) -> list[str]:
-    """The ROM table of a step-wise result and whether the stage order holds."""
+    """The ROM table of a step-wise result, the stage order and the step-wise acceptance.
+
+    The acceptance (:func:`spinefem.validation.stepwise.evaluate_stepwise`) is evaluated on the
+    result's rom.csv, so that a result written before it existed is judged the same way.
+    """
+    from spinefem.validation.stepwise import evaluate_stepwise, stepwise_rows_markdown
+
     s = r.summary
     md = [f"## Step-wise protocol: ROM at {s.get('peak_moment_Nm')} N m ({r.path})", ""]
     dirs = s.get("directions", [])
@@ -177,6 +185,10 @@ def _stepwise_section(r: Result) -> list[str]:
                f"{x['stage_before']}->{x['stage_after']} {x['direction']} "
                f"({x['rom_before_deg']:.2f}->{x['rom_after_deg']:.2f} deg)" for x in v)),
            ""]
+    if (r.path / "rom.csv").exists():
+        verdict = evaluate_stepwise(read_rom_csv(r.path / "rom.csv"))
+        md += ["### Step-wise acceptance (Heuer et al. 2007)", "",
+               stepwise_rows_markdown(verdict), ""]
     return md
 
 
@@ -230,6 +242,10 @@ SHIPPED_DATA = [
     "1989;14:1256-60.",
     "- L4-L5 disc alone: Han et al. 2010 polynomials (AnyBody Managed Model "
     "Repository), checked against Heuer et al. 2007, J Biomech 40:271-280.",
+    "- L4-L5 ROM at every step-wise condition, 1-10 N m: Heuer F, Schmidt H, Klezl Z, Claes L, "
+    "Wilke HJ. J Biomech 2007;40:271-280 (Table 1, medians of 8 specimens); nucleus pressure "
+    "under flexion and extension at the same conditions: Heuer et al. J Biomech 2007;40:795-803 "
+    "(Figs. 7-8).",
     "- Nucleus pressure under 2000 N: Adams MA, McNally DS, Dolan P. JBJS-Br "
     "1996;78:965 (1.74 +- 0.52 MPa).",
     "- Unloaded in vivo L4-L5 pressure (lying prone): Wilke et al. Spine 1999;24:755 "

@@ -34,7 +34,7 @@ STAGES = ("annulus_only", "facets", "intact")
 DIRECTIONS = ("flexion", "extension", "axial_rotation_left")
 MOMENT = 5.0
 ROM_COLUMNS = ["level", "direction", "stage", "moment_Nm", "rotation_deg", "coupled_x_deg",
-               "coupled_y_deg", "coupled_z_deg"]
+               "coupled_y_deg", "coupled_z_deg", "idp_MPa"]
 
 
 def _shared_dir() -> Path:
@@ -88,13 +88,25 @@ def test_stepwise_files_and_columns(stepwise_dir):
     summary = json.loads((stepwise_dir / "summary.json").read_text())
     for key in ("rom_deg", "neutral_zone_deg", "peak_moment_Nm", "stages", "directions",
                 "stage_order_violations", "dofs", "ranks", "wall_time_s", "config",
-                "versions", "command"):
+                "versions", "command", "acceptance"):
         assert key in summary, key
     assert summary["ranks"] == MPI.COMM_WORLD.size
     assert set(summary["rom_deg"]) == set(STAGES)
     assert set(summary["rom_deg"]["intact"]["L4-L5"]) == set(DIRECTIONS)
-    for d in DIRECTIONS:
-        assert (stepwise_dir / f"stepwise_{d}.png").stat().st_size > 1000
+    for name in [*DIRECTIONS, "rom", "idp"]:
+        assert (stepwise_dir / f"stepwise_{name}.png").stat().st_size > 1000
+    # the nucleus pressure of every increment: none without a nucleus, positive with one
+    idp = {r["stage"]: r["idp_MPa"] for r in rows}
+    assert idp["annulus_only"] == "" and float(idp["intact"]) > 0
+    # the step-wise acceptance against Heuer et al. 2007: the points of the stages and
+    # moments run are judged, the rest not run (the run stops at 5 N*m: no order line)
+    acc = summary["acceptance"]
+    assert list(acc["lines"]) == ["rom", "range", "order", "idp"]
+    rom = acc["lines"]["rom"]
+    # 2.5 and 5 N*m
+    assert rom["passed_rows"] + rom["failed_rows"] == len(STAGES) * len(DIRECTIONS) * 2
+    assert acc["lines"]["order"]["passed"] is None
+    assert any("Heuer" in s for s in summary["experiment_sources"])
     # each stage directory is a complete `spinefem rom` result
     for stage in STAGES:
         sub = stepwise_dir / "stages" / stage
@@ -172,6 +184,8 @@ def test_report_writes_tables_and_figures(stepwise_dir, workdir):
     assert "| quantity | case | model | experiment |" in text
     assert "Yamamoto" in text and "Adams" in text and "Wilke" in text
     assert "## Step-wise protocol" in text and "Stage order" in text
+    assert "### Step-wise acceptance (Heuer et al. 2007)" in text
+    assert "| rom | Heuer 2007 ROM" in text and "stepwise_rom.png" in text
     for link in [ln.split("](")[1].rstrip(")") for ln in text.splitlines()
                  if ln.startswith("![")]:
         assert (out / link).exists(), link
