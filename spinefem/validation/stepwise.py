@@ -95,7 +95,7 @@ class StepwiseRow:
         """The row as a short text, e.g. ``facets (w/oFC) flexion 10 N m``."""
         if self.line == "order":
             return f"{self.stage_before} -> {self.stage} {self.direction}"
-        cond = f" ({self.condition})" if self.condition else ""
+        cond = f" ({self.condition})" if self.condition not in ("", self.stage) else ""
         return f"{self.stage}{cond} {self.direction} {self.moment_Nm:g} N m"
 
 
