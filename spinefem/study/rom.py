@@ -54,7 +54,8 @@ class RomCase:
     swollen state (``swelling``), the solver's counts and times, and, when the case checked
     the model, ``mirror_symmetric`` and ``mirror_reason``; a case derived by reflection names
     its source in ``mirrored_from``; with a preload, ``preloaded``: the state at the end of the
-    preload ramp (the neutral position of the moment ramp).
+    preload ramp (the neutral position of the moment ramp), with ``disc_force_N``, the force
+    (N, test frame) of the disc on the loaded vertebra there.
     """
 
     direction: str
@@ -112,13 +113,16 @@ def mirrored_case(case: RomCase) -> RomCase:
     """
     from dataclasses import replace
 
-    from spinefem.mechanics.symmetry import mirror_direction, mirror_state
+    from spinefem.mechanics.symmetry import mirror_direction, mirror_polar, mirror_state
 
+    preloaded = mirror_state(case.preloaded) if case.preloaded else None
+    if preloaded and "disc_force_N" in preloaded:
+        preloaded["disc_force_N"] = mirror_polar(preloaded["disc_force_N"])
     return replace(case, direction=mirror_direction(case.direction), complete=True,
                    mirrored_from=case.direction,
                    states=tuple(mirror_state(s) for s in case.states),
                    swelling=mirror_state(case.swelling) if case.swelling else case.swelling,
-                   preloaded=mirror_state(case.preloaded) if case.preloaded else None,
+                   preloaded=preloaded,
                    newton_iterations=0, seconds=0.0, timings={})
 
 
@@ -274,6 +278,10 @@ class RomStudy(Study):
             preloaded = None
             if self.preload_N:
                 preloaded = seg.compression(self.preload_N, follower=True)[-1].to_dict()
+                # the force of the disc on the loaded vertebra (N, test frame): the axial load
+                # it carries (the follower acts between the vertebrae, so no support sees it)
+                disc = seg.coupling.body_force_breakdown()[seg.loaded_body]["disc"][:3]
+                preloaded["disc_force_N"] = (-np.asarray(disc)).tolist()
                 seg.set_neutral()
             cache.update(segment=seg, neutral=seg.solver.z.copy(), swell=swell[-1].to_dict(),
                          preloaded=preloaded)
@@ -435,7 +443,8 @@ class RomStudy(Study):
             "wall_time_s": round(wall, 2),
             "swelling": {"idp_MPa": swelling.get("idp_MPa")},
             "preload_N": self.preload_N,
-            **({"preloaded": {"idp_MPa": (first.preloaded or {}).get("idp_MPa")}}
+            **({"preloaded": {k: (first.preloaded or {}).get(k)
+                              for k in ("idp_MPa", "disc_force_N")}}
                if self.preload_N and first is not None else {}),
             **provenance(self.config, mesh={"dofs": dofs,
                                             "refine": self.refine or self.config.mesh.refine}),

@@ -145,6 +145,9 @@ def test_preload_is_held_while_the_moment_ramps():
     assert s1["preload_N"] == preload
     assert s1["preloaded"]["idp_MPa"]["L4-L5"] > s0["swelling"]["idp_MPa"]["L4-L5"] + 0.05
     assert loaded.to_json()["preloaded"]["idp_MPa"] == loaded.preloaded["idp_MPa"]
+    # after the preload ramp the disc pushes L4 up (+z, cranial), along the follower's line
+    disc = np.asarray(s1["preloaded"]["disc_force_N"])
+    assert np.linalg.norm(disc) == pytest.approx(preload, rel=1e-6) and disc[2] > 0.9 * preload
     # the same moments recorded; rotations from the preloaded position differ
     assert [s["load"] for s in plain.states][-1] == [s["load"] for s in loaded.states][-1]
     rom0, rom1 = s0["rom_deg"]["L4-L5"]["flexion"], s1["rom_deg"]["L4-L5"]["flexion"]
