@@ -7,8 +7,9 @@
 ``--experiments CSV``, ...: its defaults and checks, see ``spinefem rom --help``).
 Pure moments to 10 N*m in the six directions, after the swelling pre-step. L5-S1 takes the
 L4-L5 disc and ligament parameters with its own geometry, as in the paper.
-L5-S1 experimental data (Guan et al. 2007, Panjabi et al. 1994) are kept apart for validation
-and do not ship; pass them with --experiments CSV (format of spinefem/data/rom_*.csv).
+The figure and table show the shipped intact L5-S1 data tested with the same preload: Guan et
+al. 2007 (curves to 4 N*m) without one, Panjabi et al. 1994 with ``--preload 100`` (the
+calibration fits both). More data with --experiments CSV (format of spinefem/data/rom_*.csv).
 Writes DIR/rom.csv, DIR/summary.json and DIR/rom.png.
 """
 

@@ -43,16 +43,17 @@ SHIPPED_ROM = {
 #: Experimental ROM data the seed paper compares with that is not shipped (kept apart for
 #: validation or not published in a usable form), by level: what to pass with --experiments.
 NOT_SHIPPED_ROM = {
-    "L5-S1": "Guan et al. 2007 and Panjabi et al. 1994 (the seed paper's Fig. 7)",
+    "L5-S1": "intact data only: Guan et al. 2007 (no preload) and Panjabi et al. 1994 (100 N "
+             "preload), the seed paper's Fig. 7",
 }
 
 
 def missing_rom_note(level: str) -> str:
     """One line for a plot or report: no experimental ROM data of ``level``, and what to do."""
     known = NOT_SHIPPED_ROM.get(level)
-    told = f"; the seed paper compares with {known}" if known else ""
-    return (f"no experimental {level} ROM data shipped{told}: add a CSV with --experiments "
-            "(format of spinefem/data/rom_*.csv)")
+    told = f" (shipped: {known})" if known else ""
+    return (f"no experimental {level} ROM data for this stage and preload{told}: add a CSV "
+            "with --experiments (format of spinefem/data/rom_*.csv)")
 
 
 @dataclass(frozen=True)

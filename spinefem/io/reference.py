@@ -33,7 +33,7 @@ from spinefem.names import DIRECTIONS, LEVELS, STAGE_CONDITIONS, STAGES
 
 __all__ = ["HEUER_IDP", "HEUER_ROM", "L5S1_ROM", "PINTAR_CURVES", "L5S1Point",
            "LigamentCorridor", "PressurePoint", "StepwisePoint", "heuer_pressure", "heuer_rom",
-           "l5s1_rom", "pintar_corridors"]
+           "l5s1_rom", "pintar_corridors", "reference_rom"]
 
 HEUER_ROM = "rom_stepwise_L4L5_heuer2007.csv"
 HEUER_IDP = "idp_stepwise_L4L5_heuer2007b.csv"
@@ -242,3 +242,16 @@ def l5s1_rom() -> tuple[L5S1Point, ...]:
             _number(path, number, "rotation_deg", row["rotation_deg"], positive=True),
             _number(path, number, "sd_deg", row["sd_deg"], positive=True)))
     return tuple(out)
+
+
+def reference_rom(stage: str, preload_N: float = 0.0) -> list[RomPoint]:
+    """The ROM points a pure-moment study of ``stage`` compares with, from these data.
+
+    L4-L5: the stage's step-wise condition (Heuer 2007, from its own neutral position). L5-S1,
+    intact only: the points tested with the same axial preload (Guan 2007 without one, Panjabi
+    1994 with 100 N).
+    """
+    out = [p.rom_point() for p in heuer_rom() if p.stage == stage]
+    if stage == "intact":
+        out += [p.rom_point() for p in l5s1_rom() if abs(p.preload_N - preload_N) < 1e-9]
+    return out

@@ -465,18 +465,28 @@ class RomStudy(Study):
                                    "moment_Nm: applied moment about the primary axis; "
                                    "rotation_deg: cranial relative to caudal vertebra"])
         atomic_write_json(path / "summary.json", self.summary)
-        plot_rom(self.curves, [*shipped_rom(self.stage), *self.experiments], path / "rom.png",
+        plot_rom(self.curves, self._experiments(), path / "rom.png",
                  title=f"{self.segment} {self.stage}{self._preload_text()}: spinefem vs "
                        "experiments")
+
+    def _experiments(self) -> list[Any]:
+        """The data compared with: the reference data of this stage and preload, the shipped
+        ROM points, the user's (:func:`spinefem.io.reference.reference_rom`)."""
+        from spinefem.io.experiments import shipped_rom
+        from spinefem.io.reference import reference_rom
+
+        return [*reference_rom(self.stage, self.preload_N), *shipped_rom(self.stage),
+                *self.experiments]
 
     def _preload_text(self) -> str:
         return f", {self.preload_N:g} N follower preload" if self.preload_N else ""
 
     def comparison(self) -> list[tuple[str, str, float, float | None, str]]:
-        """(level, direction, model ROM, experimental ROM or None, source) at the peak moment."""
-        from spinefem.io.experiments import shipped_rom
+        """(level, direction, model ROM, experimental ROM or None, source) at the peak moment.
 
-        exps = [*shipped_rom(self.stage), *self.experiments]
+        The first data point of the level and direction at the peak moment (the step-wise data
+        before the shipped intact ROM of other specimens)."""
+        exps = self._experiments()
         rows = []
         for level, dirs in self.summary.get("rom_deg", {}).items():
             for direction, value in dirs.items():

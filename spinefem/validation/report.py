@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from spinefem.io.experiments import missing_rom_note, shipped_rom
+from spinefem.io.reference import reference_rom
 from spinefem.names import LEVELS
 from spinefem.validation.acceptance import LEVEL, AcceptanceRow, acceptance_rows, tolerance_summary
 from spinefem.validation.results import (
@@ -123,7 +124,8 @@ def _rom_figure(result: Result, figures: Path, experiments: Sequence[Any]) -> li
     mine = [p for p in experiments if p.stage == stage]
     if not mine or not csv_path.exists():
         return None
-    exps = [*shipped_rom(stage), *mine]
+    preload = float(result.summary.get("preload_N") or 0.0)
+    exps = [*reference_rom(stage, preload), *shipped_rom(stage), *mine]
     dst = figures / f"{result.kind}_{result.path.name}_rom.png"
     plot_rom(read_rom_csv(csv_path), exps, dst,
              title=f"{result.summary.get('segment', '')} {stage}: spinefem vs experiments")
@@ -229,7 +231,9 @@ def _result_section(r: Result, figures: Path, experiments: Sequence[Any]) -> lis
         md += ["Experimental data: " + "; ".join(sources) + ".", ""]
     if r.kind == "rom":
         stage = str(s.get("stage"))
-        covered = {p.level for p in [*shipped_rom(stage), *experiments] if p.stage == stage}
+        preload = float(s.get("preload_N") or 0.0)
+        covered = {p.level for p in [*reference_rom(stage, preload), *shipped_rom(stage),
+                                     *experiments] if p.stage == stage}
         missing = [f"Note: {missing_rom_note(lv)}." for lv in s.get("rom_deg", {})
                    if lv not in covered]
         md += [*missing, ""] if missing else []

@@ -60,3 +60,12 @@ def test_l5s1_data_has_panjabi_in_six_directions():
 def test_shipped_files_name_their_sources(name):
     text = importlib.resources.files("spinefem").joinpath("data", name).read_text()
     assert "Source" in text.split("\n", 5)[1] + text.split("\n", 5)[2]
+
+
+def test_reference_rom_of_a_study_matches_its_stage_and_preload():
+    intact = reference.reference_rom("intact")
+    assert {p.level for p in intact} == {"L4-L5", "L5-S1"}
+    assert all(p.source.startswith(("Heuer", "Guan")) for p in intact)
+    loaded = reference.reference_rom("intact", preload_N=100.0)
+    assert {p.source.split()[0] for p in loaded if p.level == "L5-S1"} == {"Panjabi"}
+    assert {p.level for p in reference.reference_rom("disc")} == {"L4-L5"}

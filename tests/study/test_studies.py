@@ -257,7 +257,12 @@ def test_user_experiments_add_rows_and_are_drawn(tmp_path):
     assert "made-up points for this test" in text
     assert (out / "figures" / "rom_l5s1_rom.png").stat().st_size > 1000
     assert missing_rom_note("L5-S1") not in text  # the level has data now
+    # intact L5-S1 data ship (Guan 2007 without a preload); another stage has none
     text = write_report(out, ReportContent(results=[result], rows=[]))
+    assert missing_rom_note("L5-S1") not in text
+    disc = Result("rom", path, {"segment": "L5-S1", "stage": "disc",
+                                "rom_deg": {"L5-S1": {"flexion": 8.0}}})
+    text = write_report(out, ReportContent(results=[disc], rows=[]))
     assert missing_rom_note("L5-S1") in text and "Guan" in missing_rom_note("L5-S1")
 
 
