@@ -51,7 +51,7 @@ from .report import mesh_label, write_report
 from .run import run_calibration, write_outputs
 from .store import EvaluationStore, evaluation_key
 
-__all__ = [
+__all__ = ["CALIBRATION_STAGES",
     "FACET_LABELS",
     "FIT_MOMENTS_NM",
     "LIGAMENT_OF_STAGE",

@@ -1,4 +1,4 @@
-"""Calibrate the model stage by stage, as the seed paper did: L4-L5 on the step-wise data, then L5-S1.
+"""Calibrate stage by stage as the seed paper did: L4-L5 on the step-wise data, then L5-S1.
 
 Stages from annulus_only to intact, each varying the parameters of the structures it adds
 (annulus fibre and matrix scales, swelling dT, each ligament's force factor, the ITL with the

@@ -454,7 +454,6 @@ class RomStudy(Study):
 
     def write(self, path: Path) -> None:
         """Write rom.csv, summary.json and rom.png (rank 0)."""
-        from spinefem.io.experiments import shipped_rom
         from spinefem.io.outputs import atomic_write_csv, atomic_write_json
 
         header, rows = rom_table(self.curves)
@@ -470,8 +469,11 @@ class RomStudy(Study):
                        "experiments")
 
     def _experiments(self) -> list[Any]:
-        """The data compared with: the reference data of this stage and preload, the shipped
-        ROM points, the user's (:func:`spinefem.io.reference.reference_rom`)."""
+        """The data compared with, in order.
+
+        The reference data of this stage and preload (:func:`spinefem.io.reference.reference_rom`),
+        the shipped ROM points, the user's.
+        """
         from spinefem.io.experiments import shipped_rom
         from spinefem.io.reference import reference_rom
 
@@ -485,7 +487,8 @@ class RomStudy(Study):
         """(level, direction, model ROM, experimental ROM or None, source) at the peak moment.
 
         The first data point of the level and direction at the peak moment (the step-wise data
-        before the shipped intact ROM of other specimens)."""
+        before the shipped intact ROM of other specimens).
+        """
         exps = self._experiments()
         rows = []
         for level, dirs in self.summary.get("rom_deg", {}).items():
