@@ -46,7 +46,8 @@ from spinefem.mechanics import kinematics as kin
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BULGE_SECTORS", "DiscMeasures", "LevelGeometry", "Snapshot", "StressPoint"]
+__all__ = ["BULGE_SECTORS", "DiscMeasures", "LevelGeometry", "Snapshot", "StressPoint",
+           "level_geometries"]
 
 
 def _sector_table() -> dict[str, tuple[Any, ...]]:
@@ -106,11 +107,16 @@ class LevelGeometry:
 
 @dataclass
 class Snapshot:
-    """A reference state for height loss and bulge: body dofs and per-node radial values."""
+    """A reference state for height loss, bulge and surface strain.
+
+    Body dofs, per-node radial values and, per level, |F_0 t|^2 at this rank's surface points
+    (:mod:`spinefem.measures.surface`; empty: strain since the mesh geometry).
+    """
 
     q: dict[str, np.ndarray]
     radial: dict[str, np.ndarray]
     height_mm: dict[str, float]
+    surface: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -154,6 +160,37 @@ def _rigid_position(q: np.ndarray, X: np.ndarray, Xb: np.ndarray) -> np.ndarray:
     return kin.rigid_map(q, X, Xb)
 
 
+def level_geometries(seg: Any) -> dict[str, LevelGeometry]:
+    """The :class:`LevelGeometry` of every disc of a segment (collective; the same everywhere)."""
+    import dolfinx
+
+    from spinefem.geometry import Surface, tag
+
+    mesh = seg.formulation.mesh
+    origin, Q = seg.test_frame
+    lm = seg.mesh_data.landmarks
+    facet_tags = seg.mesh_data.facet_tags
+    fdim = mesh.topology.dim - 1
+    x = mesh.geometry.x[:, :3]
+    out: dict[str, LevelGeometry] = {}
+    for lv in seg.levels:
+        fr = lm.level_frames[lv]
+        o = (np.asarray(fr.origin, dtype=float) - origin) @ Q
+        axes = np.asarray(seg.level_rotation[lv], dtype=float)
+        planes = []
+        for side in (Surface.INTERFACE_CRANIAL, Surface.INTERFACE_CAUDAL):
+            facets = facet_tags.find(tag(lv, side))
+            nodes = np.unique(dolfinx.mesh.entities_to_geometry(mesh, fdim, facets))
+            local = (x[nodes] - o) @ axes
+            pts = np.concatenate(seg.comm.allgather(local))
+            pts = np.unique(np.round(pts, 9), axis=0)
+            A = np.column_stack([np.ones(len(pts)), pts[:, 0], pts[:, 1]])
+            planes.append(np.linalg.lstsq(A, pts[:, 2], rcond=None)[0])
+        xp, xa = _outline_crossings(np.asarray(seg.config.anatomy.disc(lv).outline()))
+        out[lv] = LevelGeometry(lv, o, axes, planes[0], planes[1], xp, xa)
+    return out
+
+
 class DiscMeasures:
     """Measurements of the discs of a segment (see the module docstring). Collective.
 
@@ -178,28 +215,10 @@ class DiscMeasures:
         self.path_points = int(path_points)
         self._bodies = LEVEL_BODIES
         mesh = seg.formulation.mesh
-        origin, Q = seg.test_frame
-        lm = seg.mesh_data.landmarks
         facet_tags = seg.mesh_data.facet_tags
         fdim = mesh.topology.dim - 1
-        x = mesh.geometry.x[:, :3]
 
-        self.levels: dict[str, LevelGeometry] = {}
-        for lv in seg.levels:
-            fr = lm.level_frames[lv]
-            o = (np.asarray(fr.origin, dtype=float) - origin) @ Q
-            axes = np.asarray(seg.level_rotation[lv], dtype=float)
-            planes = []
-            for side in (Surface.INTERFACE_CRANIAL, Surface.INTERFACE_CAUDAL):
-                facets = facet_tags.find(tag(lv, side))
-                nodes = np.unique(dolfinx.mesh.entities_to_geometry(mesh, fdim, facets))
-                local = (x[nodes] - o) @ axes
-                pts = np.concatenate(self.comm.allgather(local))
-                pts = np.unique(np.round(pts, 9), axis=0)
-                A = np.column_stack([np.ones(len(pts)), pts[:, 0], pts[:, 1]])
-                planes.append(np.linalg.lstsq(A, pts[:, 2], rcond=None)[0])
-            xp, xa = _outline_crossings(np.asarray(seg.config.anatomy.disc(lv).outline()))
-            self.levels[lv] = LevelGeometry(lv, o, axes, planes[0], planes[1], xp, xa)
+        self.levels: dict[str, LevelGeometry] = level_geometries(seg)
 
         # outer annulus: (global node, region) pairs, evaluated on the rank owning the node
         V = seg.formulation.W.sub(0).collapse()[0]
@@ -247,6 +266,10 @@ class DiscMeasures:
         self._region_names = {int(r): r.name.lower() for r in Region}
         self._locate_path(mesh)
         self._nucleus_forms: dict[str, Any] = {}
+        from spinefem.measures.surface import SurfaceStrain
+
+        #: the outer-annulus surface strain (its own points, 10 % left out at each endplate)
+        self.surface = SurfaceStrain(seg)
 
     # ------------------------------------------------------------------ kinematics of a state
     def _q(self) -> dict[str, np.ndarray]:
@@ -299,9 +322,20 @@ class DiscMeasures:
         return out
 
     def snapshot(self) -> Snapshot:
-        """The current state as the reference of :meth:`height_loss_mm` and :meth:`bulge_mm`."""
+        """The current state as the reference of the height loss, bulge and surface strain."""
         return Snapshot(q={k: v.copy() for k, v in self._q().items()}, radial=self._radial(),
-                        height_mm=self.height_mm())
+                        height_mm=self.height_mm(), surface=self.surface.squared())
+
+    def surface_strain_pct(self, reference: Snapshot) -> dict[str, dict[str, float]]:
+        """Outer-annulus surface strain since ``reference`` by level (percent).
+
+        ``axial_max``, ``axial_min``, ``circumferential_max``, ``circumferential_min``
+        (:mod:`spinefem.measures.surface`).
+        """
+        from spinefem.measures.surface import SurfaceSnapshot
+
+        ref = SurfaceSnapshot(reference.surface) if reference.surface else None
+        return self.surface.strain_pct(ref)
 
     def height_loss_mm(self, reference: Snapshot) -> dict[str, float]:
         """Height loss at the disc centre since ``reference`` (mm, shortening positive)."""
