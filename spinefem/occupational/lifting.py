@@ -46,7 +46,18 @@ which restores the last converged increment; the posture is then reported at tha
 Outputs per posture (every rank holds the same numbers): nucleus pressure per level; per annulus
 sector (:data:`spinefem.geometry.SECTORS`) and level the peak fibre stretch (both families), the
 peak maximum principal Cauchy stress, von Mises stress and fibre-direction stress
-s_ff = a.sigma a (a = F N / |F N|); ligament and facet forces; the margins to :class:`TissueLimits`.
+s_ff = a.sigma a (a = F N / |F N|), each also as its 95 % volume quantile over the sector
+(:mod:`spinefem.measures.sectors`); the outer-annulus surface strain since the swollen state
+(:mod:`spinefem.measures.surface`); ligament and facet forces; the margins to
+:class:`TissueLimits`.
+
+Which value the limits judge. The margins of the fibre strain and the fibre stress (:func:`margins`)
+use the sector's 95 % volume quantile, the value exceeded by 5 % of the sector's volume; the
+largest cell value is reported beside it (``raw_max``) but not judged. The largest value is one
+cell, on this mesh where the outer lamellae meet the bony endplate (E = 1000 MPa against a
+ground substance of about 0.1 MPa), a re-entrant corner whose value does not converge as the
+mesh is refined (docs/validation/refinement.md); a tissue limit measured on a specimen (a
+lamella or fascicle pulled to failure) is a property of a volume of tissue, not of a point.
 """
 
 from __future__ import annotations
@@ -64,6 +75,8 @@ from mpi4py import MPI
 import numpy as np
 
 from spinefem.errors import ConvergenceError, InputError
+from spinefem.measures.sectors import SectorFields
+from spinefem.measures.surface import SurfaceStrain
 from spinefem.names import LEVELS
 from spinefem.occupational.loadmodel import LoadModelParameters, PostureLoads, loads_for_task
 from spinefem.occupational.task import Task
@@ -260,8 +273,11 @@ class PostureResult:
     """FE results of one posture (the same on every rank).
 
     ``sectors[level][sector]``: ``fibre_stretch`` (max of both families), ``max_principal_MPa``,
-    ``von_mises_MPa``, ``fibre_stress_MPa`` (peaks over the sector's cells). ``increments``: one
-    row per converged increment (lambda, iterations, IDP per level, L4 rotation in deg).
+    ``von_mises_MPa``, ``fibre_stress_MPa`` (peaks over the sector's cells), each also as its
+    95 % volume quantile over the sector (``<name>_p95``, :mod:`spinefem.measures.sectors`).
+    ``surface_strain_pct[level]``: the outer-annulus surface strain since the swollen state
+    (:mod:`spinefem.measures.surface`). ``increments``: one row per converged increment
+    (lambda, iterations, IDP per level, L4 rotation in deg).
     """
 
     index: int
@@ -277,6 +293,7 @@ class PostureResult:
     applied: AppliedLoads
     increments: list[dict[str, Any]]
     error: str = ""
+    surface_strain_pct: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def peak(self, quantity: str) -> tuple[str, str, float]:
         """(level, sector, value) of the largest ``quantity`` over all sectors."""
@@ -291,84 +308,6 @@ class PostureResult:
         """JSON-ready form."""
         out = dataclasses.asdict(self)
         out["applied"] = self.applied.to_dict()
-        return out
-
-
-class _Probe:
-    """Per-sector peaks of the annulus cell fields (built once per Segment)."""
-
-    QUANTITIES = ("fibre_stretch", "max_principal_MPa", "von_mises_MPa", "fibre_stress_MPa")
-
-    def __init__(self, seg: Any) -> None:
-        import basix
-        import dolfinx
-        import ufl
-
-        from spinefem.forms.mixed import jit_options
-        from spinefem.geometry import SECTORS, tag
-
-        self.seg = seg
-        mesh = seg.formulation.mesh
-        ct = seg.mesh_data.cell_tags
-        self.cells: dict[tuple[str, str], np.ndarray] = {}
-        for lv in seg.levels:
-            for name, regions in SECTORS.items():
-                self.cells[(lv, name)] = np.unique(np.concatenate(
-                    [ct.find(tag(lv, r)) for r in regions])).astype(np.int32)
-        # fibre-direction Cauchy stress of both families, per annulus tag
-        midpoint = basix.geometry(mesh.basix_cell()).mean(axis=0, keepdims=True)
-        u = seg.formulation.u
-        F = ufl.grad(u) + ufl.Identity(3)
-        self._exprs = []
-        V0 = dolfinx.fem.functionspace(mesh, ("DG", 0, (2,)))
-        self.fibre_stress = dolfinx.fem.Function(V0, name="fibre_stress_MPa")
-        for lv in seg.levels:
-            for t in seg.annulus_tags[lv]:
-                sigma = seg.formulation.cauchy_stress(t)
-                comps = []
-                for fib in (seg.fibres.fibre_1, seg.fibres.fibre_2):
-                    a = F * fib
-                    a = a / ufl.sqrt(ufl.dot(a, a) + 1e-30)
-                    comps.append(ufl.dot(a, sigma * a))
-                expr = dolfinx.fem.Expression(ufl.as_vector(comps), midpoint,
-                                              jit_options=jit_options(kernel_flags=False))
-                self._exprs.append((expr, ct.find(t).astype(np.int32)))
-
-    def measure(self) -> dict[str, dict[str, dict[str, float]]]:
-        """Peaks per level and sector at the current state (collective)."""
-        seg = self.seg
-        fields = seg.update_fields()
-        fs = self.fibre_stress
-        for expr, cells in self._exprs:
-            if cells.size:
-                vals = expr.eval(seg.formulation.mesh, cells).reshape(cells.size, 2)
-                dofs = fs.function_space.dofmap.list[cells, 0]
-                fs.x.array.reshape(-1, 2)[dofs] = vals
-        lam1 = fields["fibre_stretch_1"].x.array
-        lam2 = fields["fibre_stretch_2"].x.array
-        sig = fields["stress"].x.array.reshape(-1, 3, 3)
-        dof0 = fields["fibre_stretch_1"].function_space.dofmap.list[:, 0]
-        dofT = fields["stress"].function_space.dofmap.list[:, 0]
-        dofF = fs.function_space.dofmap.list[:, 0]
-        ff = fs.x.array.reshape(-1, 2)
-        keys = sorted(self.cells)
-        local = np.full((len(keys), 4), -np.inf)
-        for i, key in enumerate(keys):
-            cells = self.cells[key]
-            if not cells.size:
-                continue
-            s = sig[dofT[cells]]
-            s = 0.5 * (s + np.transpose(s, (0, 2, 1)))
-            eig = np.linalg.eigvalsh(s)
-            dev = s - np.trace(s, axis1=1, axis2=2)[:, None, None] * np.eye(3) / 3.0
-            vm = np.sqrt(1.5 * np.einsum("cij,cij->c", dev, dev))
-            local[i] = [max(lam1[dof0[cells]].max(), lam2[dof0[cells]].max()),
-                        eig[:, -1].max(), vm.max(), ff[dofF[cells]].max()]
-        peaks = np.empty_like(local)
-        seg.comm.Allreduce(local, peaks, op=MPI.MAX)
-        out: dict[str, dict[str, dict[str, float]]] = {lv: {} for lv in seg.levels}
-        for i, (lv, name) in enumerate(keys):
-            out[lv][name] = {q: float(v) for q, v in zip(self.QUANTITIES, peaks[i], strict=True)}
         return out
 
 
@@ -421,7 +360,9 @@ class LiftingModel:
                 save_mark_state(seg, swollen)
         self._swollen = seg.checkpoint()
         self.idp_swollen = seg.nucleus_pressure()
-        self._probe = _Probe(seg)
+        self._probe = SectorFields(seg)
+        self._surface = SurfaceStrain(seg)
+        self._surface_ref = self._surface.snapshot()  # the swollen state
         self.setup_seconds = time.perf_counter() - start
         log.info("lifting model ready in %.1f s (%d dofs)", self.setup_seconds, seg.dofs)
 
@@ -440,6 +381,7 @@ class LiftingModel:
         q = seg.coupling.q_by_body
         return {"idp_MPa": seg.nucleus_pressure(),
                 "sectors": self._probe.measure(),
+                "surface_strain_pct": self._surface.strain_pct(self._surface_ref),
                 "ligaments": {f"{e.level} {e.name}": e.state(q) for e in seg.ligaments},
                 "facets": {f"{j.level} {k}": v for j in seg.facet_joints
                            for k, v in j.state(q).items()},
@@ -584,20 +526,25 @@ class LiftingModel:
 
 
 def margins(result: PostureResult, limits: TissueLimits) -> dict[str, Any]:
-    """The most loaded sector per quantity and its margin to the limit; IDP vs in vivo."""
-    lv, sec, stretch = result.peak("fibre_stretch")
-    lvs, secs, sff = result.peak("fibre_stress_MPa")
+    """The most loaded sector per quantity and its margin to the limit; IDP vs in vivo.
+
+    The fibre strain and stress are judged on the sectors' 95 % volume quantiles
+    (``fibre_stretch_p95``, ``fibre_stress_MPa_p95``; this module's docstring says why); the
+    largest cell values are reported beside them (``raw_max``), not judged.
+    """
+    def judged(quantity: str, limit: float, zero: float) -> dict[str, Any]:
+        # fraction of the way from the unloaded value (stretch 1, stress 0) to the limit
+        lv, sec, value = result.peak(f"{quantity}_p95")
+        rlv, rsec, raw = result.peak(quantity)
+        return {"level": lv, "sector": sec, "value": value, "measure": "p95", "limit": limit,
+                "margin": limit - value, "fraction_of_limit": (value - zero) / (limit - zero),
+                "raw_max": {"level": rlv, "sector": rsec, "value": raw,
+                            "fraction_of_limit": (raw - zero) / (limit - zero)}}
+
     idp = max(result.idp_MPa.values()) if result.idp_MPa else float("nan")
     return {
-        "fibre_stretch": {"level": lv, "sector": sec, "value": stretch,
-                          "limit": limits.fibre_failure_stretch,
-                          "margin": limits.fibre_failure_stretch - stretch,
-                          "fraction_of_limit": (stretch - 1.0)
-                          / (limits.fibre_failure_stretch - 1.0)},
-        "fibre_stress_MPa": {"level": lvs, "sector": secs, "value": sff,
-                             "limit": limits.lamella_strength_MPa,
-                             "margin": limits.lamella_strength_MPa - sff,
-                             "fraction_of_limit": sff / limits.lamella_strength_MPa},
+        "fibre_stretch": judged("fibre_stretch", limits.fibre_failure_stretch, 1.0),
+        "fibre_stress_MPa": judged("fibre_stress_MPa", limits.lamella_strength_MPa, 0.0),
         "idp_MPa": {"value": idp,
                     "in_vivo_lifting_round_back": limits.idp_lifting_round_back_MPa,
                     "in_vivo_lifting_bent_knees": limits.idp_lifting_bent_knees_MPa,

@@ -27,7 +27,8 @@ from spinefem.study.store import CaseStore
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ADAMS_FORCE_N", "NOT_SHIPPED", "CompressionCase", "CompressionStudy"]
+__all__ = ["ADAMS_FORCE_N", "MEASURE_DEFINITIONS", "NOT_SHIPPED", "CompressionCase",
+           "CompressionStudy"]
 
 #: The experimental bulge and IDP-under-moments data the paper compares with, not shipped here.
 NOT_SHIPPED = {
@@ -41,6 +42,20 @@ NOT_SHIPPED = {
 
 ADAMS_FORCE_N = 2000.0
 
+#: what the summaries' sector and surface-strain entries are (compression, disc-response)
+MEASURE_DEFINITIONS = {
+    "sectors": "per annulus sector at the final load, from the DG0 cell fields: largest cell "
+               "value (fibre_stretch: the more stretched fibre family; max_principal_MPa, "
+               "von_mises_MPa, fibre_stress_MPa = a.sigma a) and its volume-weighted 95 % "
+               "quantile over the sector (<name>_p95, the mesh-robust value); "
+               "fibre_stretch_peak_s: height fraction of the largest fibre stretch",
+    "annulus_surface_strain_pct": "Green-Lagrange strain (percent) on the outer annulus "
+                                  "surface since the swollen state, along the disc axis "
+                                  "(axial) and the outline (circumferential), at the facet "
+                                  "midpoints, the 10 % of the disc height next to each "
+                                  "endplate left out: largest and smallest",
+}
+
 
 def _adams() -> Any:
     from spinefem.io.experiments import pressure_targets
@@ -51,6 +66,7 @@ def _adams() -> Any:
 def _snapshot_arrays(snap: Snapshot) -> dict[str, np.ndarray]:
     """A Snapshot as named arrays (its radial values are this rank's), for a saved state."""
     out = {f"radial {lv}": np.asarray(v) for lv, v in snap.radial.items()}
+    out.update({f"surface {lv}": np.asarray(v) for lv, v in snap.surface.items()})
     out.update({f"q {b}": np.asarray(v) for b, v in snap.q.items()})
     out.update({f"height {lv}": np.array(h) for lv, h in snap.height_mm.items()})
     return out
@@ -58,13 +74,14 @@ def _snapshot_arrays(snap: Snapshot) -> dict[str, np.ndarray]:
 
 def _snapshot_from(arrays: dict[str, np.ndarray]) -> Snapshot:
     """The inverse of :func:`_snapshot_arrays`."""
-    parts: dict[str, dict[str, Any]] = {"radial": {}, "q": {}, "height": {}}
+    parts: dict[str, dict[str, Any]] = {"radial": {}, "q": {}, "height": {}, "surface": {}}
     for key, value in arrays.items():
         kind, name = key.split(" ", 1)
         parts[kind][name] = value
     return Snapshot(q={k: np.array(v, dtype=float) for k, v in parts["q"].items()},
                     radial={k: np.array(v, dtype=float) for k, v in parts["radial"].items()},
-                    height_mm={k: float(v) for k, v in parts["height"].items()})
+                    height_mm={k: float(v) for k, v in parts["height"].items()},
+                    surface={k: np.array(v, dtype=float) for k, v in parts["surface"].items()})
 
 
 # ------------------------------------------------------------------------------------------------
@@ -94,6 +111,8 @@ class CompressionCase:
     bulge_max_mm: dict[str, dict[str, float]] = field(default_factory=dict)
     nucleus_stress: dict[str, dict[str, float]] = field(default_factory=dict)
     stress_path: tuple[dict[str, Any], ...] = ()
+    sectors: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    surface_strain_pct: dict[str, dict[str, float]] = field(default_factory=dict)
     dofs: int | None = None
     newton_iterations: int = 0
     converged_increments: int = 0
@@ -109,6 +128,7 @@ class CompressionCase:
                 "idp_MPa": self.idp_MPa, "height_loss_mm": self.height_loss_mm,
                 "bulge_mm": self.bulge_mm, "bulge_max_mm": self.bulge_max_mm,
                 "nucleus_stress": self.nucleus_stress, "stress_path": list(self.stress_path),
+                "sectors": self.sectors, "surface_strain_pct": self.surface_strain_pct,
                 "swelling": self.swelling, "dofs": self.dofs,
                 "newton_iterations": self.newton_iterations,
                 "converged_increments": self.converged_increments, "seconds": self.seconds,
@@ -300,8 +320,11 @@ class CompressionStudy(Study):
             ramp.save(0)  # the swollen state
         seg.compression(self.force_N, follower=self.follower, marks=ramp.marks,
                         callback=ramp, resume=resume)
+        from spinefem.measures.sectors import SectorFields
+
         bulge = meas.bulge_mm(ramp.ref)
         stress_path = meas.stress_path()
+        sectors = SectorFields(seg).measure()
         return CompressionCase(
             complete=True, params=self.params, increments=tuple(ramp.rows),
             idp_MPa=seg.nucleus_pressure(), height_loss_mm=meas.height_loss_mm(ramp.ref),
@@ -309,6 +332,7 @@ class CompressionStudy(Study):
             bulge_max_mm={lv: {s: v["max"] for s, v in d.items()} for lv, d in bulge.items()},
             nucleus_stress=meas.nucleus_stress(),
             stress_path=tuple(dataclasses.asdict(p) for p in stress_path),
+            sectors=sectors, surface_strain_pct=meas.surface_strain_pct(ramp.ref),
             swelling=ramp.swelling, dofs=seg.dofs,
             newton_iterations=seg.solver.total_iterations - ramp.its0,
             converged_increments=len(ramp.rows) - 1, seconds=time.perf_counter() - start,
@@ -371,6 +395,7 @@ class CompressionStudy(Study):
             "idp_MPa": r.idp_MPa, "height_loss_mm": r.height_loss_mm,
             "bulge_mm": r.bulge_mm, "bulge_max_mm": r.bulge_max_mm,
             "nucleus_stress_MPa": self._nucleus(),
+            "sectors": r.sectors, "annulus_surface_strain_pct": r.surface_strain_pct,
             "unloaded_idp_MPa": r.swelling["idp_MPa"],
             "unloaded": r.swelling,
             "experiment": {
@@ -394,6 +419,7 @@ class CompressionStudy(Study):
                             "any ligament pre-tension as well as the swelling",
                 "stress_path": "mid-sagittal line at mid-height, DG0 Cauchy stress, "
                                "compression positive, in the disc frame at mid-height",
+                **MEASURE_DEFINITIONS,
             },
             "dofs": r.dofs, "newton_iterations": r.newton_iterations,
             "converged_increments": r.converged_increments,

@@ -17,9 +17,10 @@ from typing import Any
 from mpi4py import MPI
 
 from spinefem.measures.disc import BULGE_SECTORS, DiscMeasures
+from spinefem.measures.sectors import SectorFields
 from spinefem.plots.disc import plot_peak_bars
 from spinefem.study.base import Run, Study
-from spinefem.study.compression import NOT_SHIPPED
+from spinefem.study.compression import MEASURE_DEFINITIONS, NOT_SHIPPED
 from spinefem.study.store import CaseStore
 
 log = logging.getLogger(__name__)
@@ -51,6 +52,8 @@ class DiscCase:
     dofs: int | None = None
     newton_iterations: int = 0
     seconds: float = 0.0
+    sectors: dict[str, dict[str, dict[str, float]]] | None = None
+    surface_strain_pct: dict[str, dict[str, float]] | None = None
 
     @property
     def name(self) -> str:
@@ -66,7 +69,8 @@ class DiscCase:
             out["resume"] = self.resume
             return out
         out.update(unloaded_idp_MPa=self.unloaded_idp_MPa, dofs=self.dofs,
-                   newton_iterations=self.newton_iterations, seconds=self.seconds)
+                   newton_iterations=self.newton_iterations, seconds=self.seconds,
+                   sectors=self.sectors, surface_strain_pct=self.surface_strain_pct)
         return out
 
     @classmethod
@@ -149,6 +153,7 @@ class DiscResponseStudy(Study):
             meas = DiscMeasures(seg)
             seg.swell(self.swelling_dT)
             cache.update(stage=stage, segment=seg, measures=meas, neutral=seg.checkpoint(),
+                         sectors=SectorFields(seg),
                          reference=meas.snapshot(), idp0=seg.nucleus_pressure())
         seg = cache["segment"]
         seg.restore(cache["neutral"])
@@ -207,7 +212,9 @@ class DiscResponseStudy(Study):
         return DiscCase(stage, direction, True, params, tuple(states),
                         unloaded_idp_MPa=cache["idp0"], dofs=seg.dofs,
                         newton_iterations=seg.solver.total_iterations - its0,
-                        seconds=time.perf_counter() - start)
+                        seconds=time.perf_counter() - start,
+                        sectors=cache["sectors"].measure(),
+                        surface_strain_pct=meas.surface_strain_pct(ref))
 
     def solve(self, run: Run) -> None:
         """The cases kept from an earlier run, the others solved (continued) on the ranks."""
@@ -235,9 +242,15 @@ class DiscResponseStudy(Study):
         lateral: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
         bulge: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
         rotation: dict[str, dict[str, dict[str, float]]] = {}
+        fibres: dict[str, dict[str, dict[str, Any]]] = {}
+        surface: dict[str, dict[str, dict[str, Any]]] = {}
         for res in self.results:
             st, d = res.stage, res.direction
             peak = res.states[-1]
+            for lv, by_sector in (res.sectors or {}).items():
+                fibres.setdefault(st, {}).setdefault(lv, {})[d] = by_sector
+            for lv, strain in (res.surface_strain_pct or {}).items():
+                surface.setdefault(st, {}).setdefault(lv, {})[d] = strain
             idp0[st] = res.unloaded_idp_MPa
             for lv, value in peak["idp_MPa"].items():
                 idp.setdefault(st, {}).setdefault(lv, {})[d] = value
@@ -255,6 +268,7 @@ class DiscResponseStudy(Study):
             "segment": self.segment, "stages": list(self.stages),
             "directions": list(self.directions), "moment_Nm": self.moment_Nm,
             "rotation_deg": rotation,
+            "sectors": fibres, "annulus_surface_strain_pct": surface,
             **({"idp_MPa": idp, "unloaded_idp_MPa": idp0} if self.quantity != "bulge" else {}),
             **({"lateral_bulge_mm": lateral, "bulge_mm": bulge}
                if self.quantity != "idp" else {}),
@@ -266,6 +280,7 @@ class DiscResponseStudy(Study):
                                     "to the disc frame carried by its vertebrae, since the "
                                     "swollen neutral state: mean over the mid-height ring of "
                                     "each side, max over both lateral sectors",
+                **MEASURE_DEFINITIONS,
             },
             "dofs": dofs,
             "newton_iterations": {r.name: r.newton_iterations for r in self.results},

@@ -255,7 +255,9 @@ class LiftingStudy(Study):
             entry.update({"converged": res.converged, "load_factor": res.load_factor,
                           "error": res.error, "seconds": res.seconds,
                           "iterations": res.iterations, "idp_MPa": res.idp_MPa,
-                          "sectors": res.sectors, "ligaments_N": {
+                          "sectors": res.sectors,
+                          "annulus_surface_strain_pct": res.surface_strain_pct,
+                          "ligaments_N": {
                               k: v["force_N"] for k, v in res.ligaments.items()},
                           "facets_N": {k: v["force_N"] for k, v in res.facets.items()},
                           "level_rotation_deg": res.level_rotation_deg,
@@ -277,6 +279,7 @@ class LiftingStudy(Study):
         if self.fe:
             summary["idp_MPa"] = first["idp_MPa"]
             summary["sectors"] = first["sectors"]
+            summary["annulus_surface_strain_pct"] = first.get("annulus_surface_strain_pct", {})
             summary["margins"] = first["margins"]
             summary["converged"] = all(p["converged"] for p in self._entries)
         limits = self.postures[0]["L5-S1"].limits
@@ -301,17 +304,19 @@ class LiftingStudy(Study):
         """The rows of ``postures.csv``: one per posture and level."""
         header = ["posture", "kind", "trunk_flexion_deg", "load_distance_mm", "level",
                   "compression_N", "shear_N", "moment_Nm", "idp_MPa", "fibre_stretch_max",
-                  "converged", "load_factor"]
+                  "fibre_stretch_p95", "converged", "load_factor"]
         rows = []
         for p in self.summary["postures"]:
             for lv in LEVELS:
-                peak = max((s["fibre_stretch"] for s in p.get("sectors", {}).get(lv, {}).values()),
-                           default=float("nan"))
+                secs = p.get("sectors", {}).get(lv, {}).values()
+                peak = max((s["fibre_stretch"] for s in secs), default=float("nan"))
+                p95 = max((s.get("fibre_stretch_p95", float("nan")) for s in secs),
+                          default=float("nan"))
                 rows.append([p["index"], p["posture"].get("kind", ""),
                              p["posture"].get("trunk_flexion_deg", 0.0), p["load_distance_mm"],
                              lv, p["loads"][lv]["compression_N"], p["loads"][lv]["shear_N"],
                              p["loads"][lv]["moment_Nm"], p.get("idp_MPa", {}).get(lv, ""),
-                             peak, p.get("converged", ""), p.get("load_factor", "")])
+                             peak, p95, p.get("converged", ""), p.get("load_factor", "")])
         return header, rows
 
     def write(self, path: Path) -> None:

@@ -97,6 +97,35 @@ def test_heavier_load_and_more_flexion_raise_pressure_and_stretch(runs, other):
     assert res.peak("fibre_stretch")[2] > base.peak("fibre_stretch")[2]
 
 
+def test_margins_judge_the_volume_quantile_and_report_the_largest_value(runs):
+    from spinefem.occupational.lifting import TissueLimits, margins
+
+    _posture, res = runs["base"]
+    limits = TissueLimits()
+    m = margins(res, limits)
+    for q, zero, limit in (("fibre_stretch", 1.0, limits.fibre_failure_stretch),
+                           ("fibre_stress_MPa", 0.0, limits.lamella_strength_MPa)):
+        lv, sector, p95 = res.peak(f"{q}_p95")
+        assert (m[q]["level"], m[q]["sector"], m[q]["value"]) == (lv, sector, p95)
+        assert m[q]["measure"] == "p95" and m[q]["margin"] == pytest.approx(limit - p95)
+        assert m[q]["fraction_of_limit"] == pytest.approx((p95 - zero) / (limit - zero))
+        assert m[q]["raw_max"]["value"] == res.peak(q)[2] >= p95
+    for lv in ("L4-L5", "L5-S1"):
+        for vals in res.sectors[lv].values():
+            assert 1.0 < vals["fibre_stretch_p95"] <= vals["fibre_stretch"]
+            assert 0.0 <= vals["fibre_stretch_peak_s"] <= 1.0
+
+
+def test_surface_strain_of_a_compressed_disc(runs):
+    # compression bulges the outer wall, stretching it around
+    _posture, res = runs["base"]
+    for lv in ("L4-L5", "L5-S1"):
+        e = res.surface_strain_pct[lv]
+        assert e["circumferential_max"] > 0.0
+        assert e["axial_min"] < e["axial_max"] and \
+            e["circumferential_min"] < e["circumferential_max"]
+
+
 def test_squat_close_loads_L5S1_less_than_stoop_far(runs):
     ps, squat = runs["base"]
     pf, stoop = runs["stoop_far"]
@@ -110,7 +139,10 @@ def _numbers(summary):
     p = summary["postures"][0]
     vals = [p["idp_MPa"][lv] for lv in ("L4-L5", "L5-S1")]
     vals += [p["sectors"][lv][s][q] for lv in ("L4-L5", "L5-S1") for s in sorted(p["sectors"][lv])
-             for q in ("fibre_stretch", "max_principal_MPa", "fibre_stress_MPa")]
+             for q in ("fibre_stretch", "max_principal_MPa", "fibre_stress_MPa",
+                       "fibre_stretch_p95", "fibre_stress_MPa_p95")]
+    vals += [p["annulus_surface_strain_pct"][lv][k] for lv in ("L4-L5", "L5-S1")
+             for k in ("axial_max", "axial_min", "circumferential_max", "circumferential_min")]
     vals += [p["facets_N"][k] for k in sorted(p["facets_N"])]
     return np.array(vals)
 

@@ -139,6 +139,20 @@ def test_compression_files_and_columns(compression):
     assert "config" in summary and "versions" in summary
 
 
+def test_compression_reports_sector_quantiles_and_surface_strain(compression):
+    _study, out = compression
+    summary = json.loads((out / "summary.json").read_text())
+    for sector, vals in summary["sectors"]["L4-L5"].items():
+        assert 1.0 < vals["fibre_stretch_p95"] <= vals["fibre_stretch"], sector
+        assert vals["fibre_stress_MPa_p95"] <= vals["fibre_stress_MPa"], sector
+    e = summary["annulus_surface_strain_pct"]["L4-L5"]
+    assert set(e) == {"axial_max", "axial_min", "circumferential_max", "circumferential_min"}
+    # 2000 N bulges the wall outward, stretching it around (along the axis the bulge can
+    # lengthen the wall more than the height loss shortens it: not checked)
+    assert 0.0 < e["circumferential_max"] and e["axial_min"] < e["axial_max"]
+    assert "sectors" in summary["definitions"]
+
+
 def test_pressure_rises_with_compression(compression):
     study, _ = compression
     idp = [row["idp_MPa"]["L4-L5"] for row in study.result.increments]
@@ -180,6 +194,11 @@ def test_disc_response_outputs(mpi_tmp_path):
     lateral = summary["lateral_bulge_mm"]["intact"]["L4-L5"]["lateral_bending_right"]
     assert lateral["right_mean"] > 0 > lateral["left_mean"]  # the compressed side bulges
     assert "no experimental numbers shipped" in summary["experiment"]["bulge"]
+    # stage -> level -> direction, as the bulge
+    e = summary["annulus_surface_strain_pct"]["intact"]["L4-L5"]["lateral_bending_right"]
+    assert e["axial_min"] < e["axial_max"] and e["circumferential_min"] < e["circumferential_max"]
+    sectors = summary["sectors"]["intact"]["L4-L5"]["lateral_bending_right"]
+    assert sectors["lateral"]["fibre_stretch_p95"] <= sectors["lateral"]["fibre_stretch"]
 
 
 def _numbers(summary: dict) -> dict[str, float]:
@@ -192,7 +211,8 @@ def _numbers(summary: dict) -> dict[str, float]:
         elif isinstance(obj, float):
             out[prefix] = obj
 
-    for key in ("idp_MPa", "height_loss_mm", "bulge_mm", "bulge_max_mm", "nucleus_stress_MPa"):
+    for key in ("idp_MPa", "height_loss_mm", "bulge_mm", "bulge_max_mm", "nucleus_stress_MPa",
+                "sectors", "annulus_surface_strain_pct"):
         walk(key, summary[key])
     return out
 
