@@ -5,7 +5,9 @@ a dead load along -z of the test frame, or (--follower) a follower load along th
 the vertebral body centres at every level. Every converged increment is recorded.
 
 Writes DIR/summary.json (idp_MPa, height_loss_mm, bulge_mm and bulge_max_mm keyed by level and
-sector, nucleus stresses, the Adams et al. 1996 comparison at 2000 N, provenance),
+sector, nucleus stresses, the per-sector fibre strain and stresses (largest cell value and 95 %
+volume quantile), the outer-annulus surface strain, the Adams et al. 1996 comparison at 2000 N,
+provenance),
 DIR/increments.csv (level,force_N,idp_MPa,height_loss_mm,iterations), DIR/stress_path.csv
 (level,x_mm,s_horizontal_MPa,s_vertical_MPa,region,in_nucleus: the mid-sagittal
 antero-posterior path at mid-height of each disc, compression positive), DIR/idp_force.png,

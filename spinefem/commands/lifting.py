@@ -6,7 +6,8 @@ from the defaults). The load model gives compression, shear and moments at L4-L5
 (with the NIOSH limits); unless --no-fe, the intact L4-S1 model is swollen and loaded with them
 (see spinefem/occupational/lifting.py).
 
-Writes DIR/summary.json (loads, idp_MPa, sector peaks, limits and margins, provenance),
+Writes DIR/summary.json (loads, idp_MPa, sector peaks and 95 % volume quantiles, the
+outer-annulus surface strain, limits and margins judged on the quantiles, provenance),
 DIR/postures.csv, DIR/posture_<i>.csv (every increment of each posture), DIR/posture.png
 (sketch with the forces) and DIR/sectors.png (bar charts by sector). A ramp that does not
 converge is reported at its last converged load fraction (exit code 3).

@@ -15,7 +15,8 @@ value is a single cell and, where a soft lamella meets the much stiffer bony end
 outer rim, it sits on a corner whose value grows as the mesh is refined; the quantile is the
 value exceeded by 5 % of the sector's volume, which converges with the mesh. The height
 fraction s of the cell holding the largest fibre stretch (0 at the caudal, 1 at the cranial
-interface) is reported as ``fibre_stretch_peak_s``.
+interface; of cells that tie within round-off, the lowest) is reported as
+``fibre_stretch_peak_s``.
 """
 
 from __future__ import annotations
@@ -128,20 +129,21 @@ class SectorFields:
         values = self.cell_values()
         keys = sorted(self.cells)
         local = np.full((len(keys), len(QUANTITIES)), -np.inf)
-        where = np.full(len(keys), np.nan)
         for i, key in enumerate(keys):
             if values[key].size:
                 local[i] = values[key].max(axis=0)
-                where[i] = self.s[key][int(np.argmax(values[key][:, 0]))]
         peaks = np.empty_like(local)
         comm.Allreduce(local, peaks, op=MPI.MAX)
-        # the height of the peak: from the lowest rank holding it (ties: the same value)
-        holder = np.where(local[:, 0] == peaks[:, 0], comm.rank, comm.size)
-        first = np.empty_like(holder)
-        comm.Allreduce(holder, first, op=MPI.MIN)
-        mine = np.where(first == comm.rank, where, -np.inf)
-        peak_s = np.empty_like(mine)
-        comm.Allreduce(mine, peak_s, op=MPI.MAX)
+        # the height of the largest fibre stretch: the lowest s among the cells within round-off
+        # of it (mirror-image cells tie, and which wins must not depend on the partition)
+        where = np.full(len(keys), np.inf)
+        for i, key in enumerate(keys):
+            if values[key].size:
+                near = values[key][:, 0] >= peaks[i, 0] - 1e-7 * abs(peaks[i, 0])
+                if near.any():
+                    where[i] = self.s[key][near].min()
+        peak_s = np.empty_like(where)
+        comm.Allreduce(where, peak_s, op=MPI.MIN)
         samples = {(key, j): (values[key][:, j], self.volume[key])
                    for key in keys for j in range(len(QUANTITIES))}
         quant = volume_quantiles(samples, self.quantile, comm)

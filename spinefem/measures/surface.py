@@ -2,9 +2,12 @@
 
 Points: the midpoints of the outer-annulus facets
 (:attr:`spinefem.geometry.Surface.OUTER_ANNULUS`, the annulus side faces between the endplates)
-whose height fraction s (level frame, :class:`spinefem.measures.disc.LevelGeometry`) lies in
-[m, 1 - m], m = 0.1 by default: the 10 % of the disc height next to each endplate are left out,
-as a scanner's evaluation window leaves out the rim next to the vertebra.
+whose height fraction s within the soft disc lies in [m, 1 - m], m = 0.1 by default: the 10 % of
+the disc height next to each endplate are left out, as a scanner's evaluation window leaves out
+the rim next to the vertebra. s = (z - z_caudal - t) / (z_cranial - z_caudal - 2 t) in the level
+frame (:class:`spinefem.measures.disc.LevelGeometry`), z_caudal and z_cranial the interface
+planes (the outer faces of the bony endplates) and t the bony endplate thickness, so s runs
+from 0 to 1 over the annulus wall itself.
 
 Directions, on the reference surface with unit normal n: axial t_a = the level's disc axis e_z
 projected on the tangent plane, t_a = (e_z - (e_z.n) n) / |...|, and circumferential
@@ -49,8 +52,19 @@ class _Points:
 
     groups: list[tuple[Any, np.ndarray, np.ndarray]]  # (expression, cells, point index)
     tangents: np.ndarray  # (n, 2, 3): t_a, t_c (test frame)
-    s: np.ndarray  # height fraction of each point
+    s: np.ndarray  # height fraction of each point within the soft disc
     midpoints: np.ndarray  # (n, 3) reference coordinates (test frame)
+
+
+def _soft_fraction(geo: Any, local: np.ndarray, t: float) -> np.ndarray:
+    """Height fraction within the soft disc, between the bony endplates of thickness t (mm).
+
+    (z - z_caudal - t) / (z_cranial - z_caudal - 2 t) at level-frame points (n, 3): 0 where the
+    annulus meets the caudal endplate, 1 at the cranial one.
+    """
+    zc = geo.plane_z(geo.cranial, local[:, 0], local[:, 1])
+    zd = geo.plane_z(geo.caudal, local[:, 0], local[:, 1])
+    return (local[:, 2] - zd - t) / (zc - zd - 2.0 * t)
 
 
 def _normal(corners: np.ndarray) -> np.ndarray:
@@ -110,7 +124,8 @@ class SurfaceStrain:
             corners = x[dolfinx.mesh.entities_to_geometry(mesh, fdim, facets)] if facets.size \
                 else np.zeros((0, 4, 3))
             mid = corners.mean(axis=1)
-            s = geo.height_fraction(geo.to_level(mid)) if facets.size else np.zeros(0)
+            t = float(seg.config.anatomy.disc(lv).endplate_thickness)
+            s = _soft_fraction(geo, geo.to_level(mid), t) if facets.size else np.zeros(0)
             keep = (s >= margin - 1e-9) & (s <= 1.0 - margin + 1e-9)
             facets, cells, corners, mid, s = (facets[keep], cells[keep], corners[keep],
                                               mid[keep], s[keep])

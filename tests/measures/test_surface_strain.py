@@ -115,6 +115,17 @@ def test_strain_since_a_reference_state(surface):
     assert got["axial_min"] == pytest.approx(10.5, abs=1e-9)
 
 
+def test_the_margin_is_a_fraction_of_the_soft_disc_height(surface):
+    # coarse mesh: 2 layers of soft disc, facet midpoints at 1/4 and 3/4 of the annulus wall;
+    # as fractions of the height between the interface planes (bony endplates included) they
+    # lie near 0.29 and 0.71, so a margin of 0.26 keeps them there but drops them here
+    from spinefem.measures.surface import SurfaceStrain
+
+    seg, _ = surface
+    assert SurfaceStrain(seg, margin=0.24).count()["L4-L5"] == 32
+    assert SurfaceStrain(seg, margin=0.26).count()["L4-L5"] == 0
+
+
 def test_a_margin_out_of_range_is_an_input_error(surface):
     from spinefem.errors import InputError
     from spinefem.measures.surface import SurfaceStrain

@@ -1,0 +1,130 @@
+"""Mesh refinement of the sector fibre measures: the largest cell value against the 95 % quantile.
+
+    mpirun -n 2 .venv/bin/python benchmarks/refinement.py --out DIR [--refines 1,2]
+        [--radial-height 4,8,12] [--force-N 2000] [--segment L4-L5] [--config FILE]
+
+For each refinement (``--refines``: ``mesh.refine``, every division multiplied; or
+``--radial-height``: the annulus radial and the disc height divisions both set to each value,
+the circumferential, nucleus and endplate divisions kept, so the cells shrink in the plane of
+the outer rim and the endplate corner, where the peaks sit), the intact segment is swollen
+and compressed by a follower load (marks every tenth of ``--force-N``), then measured: per
+level and annulus sector the largest cell fibre stretch and fibre stress and their 95 % volume
+quantiles (:mod:`spinefem.measures.sectors`), the nucleus pressure and the outer-annulus
+surface strain (:mod:`spinefem.measures.surface`). Prints a table and writes
+``DIR/refinement.json`` (every number and the provenance of each refinement, rewritten after
+each, so a run stopped later keeps the finished ones) and ``DIR/refinement.csv``. The change
+from the coarsest to each finer mesh is printed in percent of the finer value.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import spinefem  # noqa: F401  (orders the FEniCSx stack before mpi4py and dolfinx)
+
+QUANTITIES = ("fibre_stretch", "fibre_stretch_p95", "fibre_stress_MPa", "fibre_stress_MPa_p95")
+
+
+def run_one(config: Any, segment: str, refine: int, force_N: float,
+            label: str) -> dict[str, Any]:
+    """Swell, compress, measure one refinement (collective on COMM_WORLD)."""
+    from mpi4py import MPI
+
+    from spinefem.measures.disc import DiscMeasures
+    from spinefem.measures.sectors import SectorFields
+    from spinefem.segment import Segment
+
+    start = time.perf_counter()
+    seg = Segment(config, segment=segment, stage="intact", comm=MPI.COMM_WORLD, refine=refine)
+    meas = DiscMeasures(seg)
+    sectors = SectorFields(seg)
+    seg.swell()
+    ref = meas.snapshot()
+    states = seg.compression(force_N, follower=True, marks=[k / 10 for k in range(1, 11)])
+    div = config.mesh.divisions.scaled(refine)
+    return {"label": label, "refine": refine, "dofs": seg.dofs, "force_N": states[-1].load,
+            "divisions": {"radial": div.radial, "height": div.height,
+                          "circumferential": div.circumferential,
+                          "nucleus_ring": div.nucleus_ring, "endplate": div.endplate},
+            "idp_MPa": seg.nucleus_pressure(), "height_loss_mm": meas.height_loss_mm(ref),
+            "sectors": sectors.measure(),
+            "annulus_surface_strain_pct": meas.surface_strain_pct(ref),
+            "seconds": time.perf_counter() - start}
+
+
+def table(results: list[dict[str, Any]]) -> tuple[list[str], list[list[Any]]]:
+    """One row per (level, sector, quantity): the value at each refinement and the changes."""
+    header = ["level", "sector", "quantity", *[r["label"] for r in results],
+              *[f"change_{results[0]['label']}_to_{r['label']}_pct" for r in results[1:]]]
+    rows = []
+    first = results[0]
+    for lv, secs in first["sectors"].items():
+        for sec in secs:
+            for q in QUANTITIES:
+                vals = [r["sectors"][lv][sec][q] for r in results]
+                # strains as stretch - 1 so the change is relative to the strain itself
+                base = [v - 1.0 if q.startswith("fibre_stretch") else v for v in vals]
+                changes = [100.0 * (b - base[0]) / b if b else float("nan") for b in base[1:]]
+                rows.append([lv, sec, q, *vals, *changes])
+    return header, rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the refinements and write the table (rank 0 prints and writes)."""
+    from mpi4py import MPI
+
+    from spinefem.config import load_config
+    from spinefem.io.outputs import atomic_write_csv, atomic_write_json, provenance
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--refines", default="1,2")
+    ap.add_argument("--radial-height", default=None,
+                    help="radial = height divisions to run at refine 1 (replaces --refines)")
+    ap.add_argument("--force-N", type=float, default=2000.0)
+    ap.add_argument("--segment", default="L4-L5")
+    ap.add_argument("--config", default=None)
+    args = ap.parse_args(argv)
+    comm = MPI.COMM_WORLD
+    config = load_config(args.config)
+    runs = []
+    if args.radial_height:
+        for n in (int(v) for v in args.radial_height.split(",")):
+            div = dataclasses.replace(config.mesh.divisions, radial=n, height=n)
+            runs.append((f"rh{n}", dataclasses.replace(
+                config, mesh=dataclasses.replace(config.mesh, divisions=div, refine=1)), 1))
+    else:
+        runs = [(f"refine_{r}", config, int(r)) for r in args.refines.split(",")]
+    if comm.rank == 0:
+        args.out.mkdir(parents=True, exist_ok=True)
+    results: list[dict[str, Any]] = []
+    for label, cfg, refine in runs:
+        res = run_one(cfg, args.segment, refine, args.force_N, label)
+        res["provenance"] = provenance(cfg, mesh={"dofs": res["dofs"], "refine": refine,
+                                                  "divisions": res["divisions"]})
+        results.append(res)
+        if comm.rank == 0:
+            atomic_write_json(args.out / "refinement.json",
+                              {"segment": args.segment, "force_N": args.force_N,
+                               "results": results})
+            print(f"{label}: {res['dofs']} dofs, {res['seconds']:.0f} s", flush=True)
+    header, rows = table(results)
+    if comm.rank == 0:
+        atomic_write_csv(args.out / "refinement.csv", header, rows, comments=[
+            f"benchmarks/refinement.py: {args.segment} intact, {args.force_N:g} N follower "
+            "compression after swelling; fibre_stretch (-) and fibre_stress_MPa per sector: "
+            "largest cell value and 95 % volume quantile (_p95); change in % of the finer "
+            "value (stretches as strains, stretch - 1); provenance in refinement.json"])
+        print("  ".join(header))
+        for row in rows:
+            print("  ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
