@@ -54,10 +54,10 @@ s_ff = a.sigma a (a = F N / |F N|), each also as its 95 % volume quantile over t
 Which value the limits judge. The margins of the fibre strain and the fibre stress (:func:`margins`)
 use the sector's 95 % volume quantile, the value exceeded by 5 % of the sector's volume; the
 largest cell value is reported beside it (``raw_max``) but not judged. The largest value is one
-cell, on this mesh where the outer lamellae meet the bony endplate (E = 1000 MPa against a
-ground substance of about 0.1 MPa), a re-entrant corner whose value does not converge as the
-mesh is refined (docs/validation/refinement.md); a tissue limit measured on a specimen (a
-lamella or fascicle pulled to failure) is a property of a volume of tissue, not of a point.
+cell, in the annulus layer next to the bony endplate (E = 1000 MPa against a ground substance
+of about 0.1 MPa); it rose at every refinement measured while the quantile moved by a few
+percent (docs/validation/refinement.md), and a tissue limit measured on a specimen (a lamella
+or fascicle pulled to failure) is a property of a volume of tissue, not of a point.
 """
 
 from __future__ import annotations
