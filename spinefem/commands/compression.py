@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 
+from spinefem.io import fields
 from spinefem.names import SEGMENTS, STAGES
 
 
@@ -53,6 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "a completed run is reused, an interrupted one continues from "
                              "its last saved ramp point (states in DIR/cases, removed once "
                              "complete)")
+    fields.add_argument(parser, "the force in N")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,6 +67,6 @@ def run(args: argparse.Namespace) -> int:
                              segment=args.segment, stage=args.stage, refine=args.refine,
                              swelling_dT=args.swelling_dT, increments=args.increments,
                              path_points=args.path_points)
-    study.run(args.out, force=args.force, resume=args.resume)
+    study.run(args.out, force=args.force, resume=args.resume, fields=args.fields)
     study.print_table()
     return 0

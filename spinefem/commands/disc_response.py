@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 
+from spinefem.io import fields
 from spinefem.io.experiments import DIRECTIONS
 from spinefem.names import SEGMENTS
 
@@ -49,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="continue the run in --out (same options and configuration): "
                              "completed cases are kept, an interrupted one continues from its "
                              "last saved moment (states in DIR/cases, removed once complete)")
+    fields.add_argument(parser, "the moment in N*m")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,5 +65,5 @@ def run(args: argparse.Namespace) -> int:
                               directions=parse_directions(args.directions),
                               moment_Nm=args.moment_Nm, refine=args.refine,
                               swelling_dT=args.swelling_dT, quantity=args.quantity)
-    study.run(args.out, force=args.force, resume=args.resume)
+    study.run(args.out, force=args.force, resume=args.resume, fields=args.fields)
     return 0

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 
+from spinefem.io import fields
 from spinefem.occupational.task import CANONICAL_TASKS, HOLDS, POSTURE_KINDS
 
 
@@ -61,6 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "completed postures are kept, an interrupted one continues from "
                              "its last saved load fraction (states in DIR/cases, removed once "
                              "complete)")
+    fields.add_argument(parser, "the load fraction of the posture (0 to 1)")
 
 
 def build_task(args: argparse.Namespace):
@@ -84,12 +86,16 @@ def run(args: argparse.Namespace) -> int:
     from spinefem.occupational.lifting import LiftingOptions
     from spinefem.study.lifting import run_task
 
+    if args.fields and not args.fe:
+        from spinefem.errors import InputError
+
+        raise InputError("--fields writes the FE model's fields: drop --no-fe")
     task = build_task(args)
     options = (LiftingOptions() if args.axial_moment_cap_Nm is None
                else LiftingOptions(axial_moment_cap_Nm=args.axial_moment_cap_Nm))
     config = load_config(args.config)
     summary = run_task(task, args.out, config=config, fe=args.fe, options=options,
-                       force=args.force, resume=args.resume,
+                       force=args.force, resume=args.resume, fields=args.fields,
                        max_seconds=None if args.max_minutes is None else 60.0 * args.max_minutes)
     log = logging.getLogger(__name__)
     for p in summary["postures"]:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 
+from spinefem.io import fields
 from spinefem.io.experiments import DIRECTIONS
 from spinefem.names import SEGMENTS, STAGES
 
@@ -70,6 +71,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="continue a run in --out (same options and configuration): "
                              "completed directions are kept, an interrupted one continues from "
                              "its last pure-moment mark")
+    fields.add_argument(parser, "the moment in N*m (rotation in deg under --control rotation)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -88,6 +90,6 @@ def run(args: argparse.Namespace) -> int:
                      max_rotation_deg=args.max_rotation_deg, refine=args.refine,
                      swelling_dT=args.swelling_dT, experiments=experiments,
                      mirror=getattr(args, "mirror", True))
-    study.run(args.out, force=args.force, resume=args.resume)
+    study.run(args.out, force=args.force, resume=args.resume, fields=args.fields)
     study.print_table()
     return 0

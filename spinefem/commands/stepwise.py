@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 
 from spinefem.commands.rom import add_load_options
+from spinefem.io import fields
 from spinefem.names import SEGMENTS, STAGES
 
 
@@ -35,6 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true",
                         help="continue a run in --out (same options and configuration): "
                              "completed stages and directions are kept")
+    fields.add_argument(parser, "the moment in N*m (rotation in deg under --control rotation)")
 
 
 def parse_stages(text: str) -> list[str]:
@@ -64,5 +66,5 @@ def run(args: argparse.Namespace) -> int:
                           moment_Nm=args.moment_Nm, control=args.control,
                           max_rotation_deg=args.max_rotation_deg, refine=args.refine,
                           swelling_dT=args.swelling_dT, experiments=experiments)
-    study.run(args.out, force=args.force, resume=args.resume)
+    study.run(args.out, force=args.force, resume=args.resume, fields=args.fields)
     return 0

@@ -11,13 +11,20 @@ A study (:class:`Study`) runs in five steps, collective on ``MPI.COMM_WORLD``:
 3. :meth:`Study.collect`: the summary, the same on every rank;
 4. :meth:`Study.write`: the tables, ``summary.json`` and the figures, on rank 0;
 5. a barrier, so that every rank returns once the files are there.
+
+With ``fields`` (``--fields``) each case a run solves also writes its fields as a ParaView time
+series, ``DIR/fields/NAME.bp`` with ``NAME.bodies.csv`` and ``NAME.json`` beside it
+(:class:`spinefem.io.fields.FieldSeries`): a study's solve taps its per-increment callback with
+:meth:`Study.tap_fields` and closes the series with :meth:`Study.close_fields` when the case
+ends. An interrupted case is then solved again from its start (not from its last mark), so that
+its series holds every increment; the cases kept on ``--resume`` keep their series untouched.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +57,8 @@ class Study:
     """The run of a study; subclasses give :attr:`params`, the cases and the four steps."""
 
     summary: dict[str, Any]
+    #: where the cases' field series go (``DIR/fields``); None: no series (no ``--fields``)
+    fields_dir: Path | None = None
 
     @property
     def params(self) -> dict[str, Any]:
@@ -95,8 +104,43 @@ class Study:
         """Write the result files to ``path`` (rank 0)."""
         raise NotImplementedError
 
+    def tap_fields(self, seg: Any, name: str, callback: Callable[[Any], None] | None,
+                   time_name: str, time: Callable[[Any], float] = lambda state: state.load,
+                   ) -> Callable[[Any], None] | None:
+        """``callback``, also writing case ``name``'s field series at each increment.
+
+        Without ``fields`` it is ``callback`` itself. Otherwise the series of ``name`` on
+        ``seg`` is opened (collective on ``seg.comm``) and the returned callback writes the
+        step at ``time(item)`` (``time_name``: what that is, with its unit), then calls
+        ``callback``.
+        """
+        if self.fields_dir is None:
+            return callback
+        from spinefem.io.fields import FieldSeries
+
+        series = FieldSeries(seg, self.fields_dir / f"{name}.bp", time_name)
+        self._open_series()[name] = series
+
+        def tapped(item: Any) -> None:
+            series.write(time(item))
+            if callback is not None:
+                callback(item)
+
+        return tapped
+
+    def close_fields(self, name: str) -> None:
+        """Close case ``name``'s field series, if open (collective on its communicator)."""
+        series = self._open_series().pop(name, None)
+        if series is not None:
+            series.close()
+
+    def _open_series(self) -> dict[str, Any]:
+        if "_series" not in self.__dict__:
+            self._series: dict[str, Any] = {}
+        return self._series
+
     def run(self, out: str | Path | None = None, force: bool = False, resume: bool = False,
-            comm: Any = None) -> dict[str, Any]:
+            comm: Any = None, fields: bool = False) -> dict[str, Any]:
         """Run the study, write it to ``out``, return the summary (the same on every rank).
 
         Collective on ``comm`` (default COMM_WORLD).
@@ -104,12 +148,25 @@ class Study:
         ``force``: write over earlier results in ``out``. ``resume``: continue the run in
         ``out`` (the same options and configuration, else an InputError before any file
         changes): the complete cases are kept, an interrupted one continues from its last
-        saved mark with the same numbers as an uninterrupted run.
+        saved mark with the same numbers as an uninterrupted run. ``fields``: write each solved
+        case's field series to ``out/fields`` (see the module docstring); needs ``out``.
         """
         comm = MPI.COMM_WORLD if comm is None else comm
+        if fields and out is None:
+            from spinefem.errors import InputError
+
+            raise InputError("--fields needs --out DIR (the series go to DIR/fields)")
         start = time.perf_counter()
         run = self.open(out, force, resume, comm)
-        self.solve(run)
+        self.fields_dir = run.path / "fields" if fields and run.path is not None else None
+        if self.fields_dir is not None:
+            run = dataclasses.replace(run, partial={})  # a redone case's series is whole
+        try:
+            self.solve(run)
+        finally:  # the series of a case that failed: closed, not marked complete
+            for series in self._open_series().values():
+                series.close(complete=False)
+            self._open_series().clear()
         self.collect(time.perf_counter() - start, comm.size)
         if run.path is not None and comm.rank == 0:
             self.write(run.path)

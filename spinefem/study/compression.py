@@ -299,7 +299,9 @@ class CompressionStudy(Study):
             seg.progress = {}
             ramp.save(0)  # the swollen state
         seg.compression(self.force_N, follower=self.follower, marks=ramp.marks,
-                        callback=ramp, resume=resume)
+                        callback=self.tap_fields(seg, "compression", ramp, "force_N"),
+                        resume=resume)
+        self.close_fields("compression")
         bulge = meas.bulge_mm(ramp.ref)
         stress_path = meas.stress_path()
         return CompressionCase(

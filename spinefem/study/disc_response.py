@@ -203,7 +203,9 @@ class DiscResponseStudy(Study):
             store.save_mark(seg, name, k, DiscCase(stage, direction, False, params,
                                                    tuple(states), resume=dict(saved)))
 
-        seg.moment(direction, self.moment_Nm, marks=marks, callback=record, resume=resume)
+        seg.moment(direction, self.moment_Nm, marks=marks, resume=resume,
+                   callback=self.tap_fields(seg, name, record, "moment_Nm"))
+        self.close_fields(name)
         return DiscCase(stage, direction, True, params, tuple(states),
                         unloaded_idp_MPa=cache["idp0"], dofs=seg.dofs,
                         newton_iterations=seg.solver.total_iterations - its0,

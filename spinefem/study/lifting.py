@@ -241,7 +241,10 @@ class LiftingStudy(Study):
                 pl.index, False, resume={"state_dir": CaseStore.state_name(name, k), "mark": k,
                                          **progress}))
 
-        res = model.run_posture(pl, deadline=self._deadline, on_mark=save, resume=resume_from)
+        res = model.run_posture(pl, deadline=self._deadline, on_mark=save, resume=resume_from,
+                                callback=self.tap_fields(model.seg, name, None, "load_factor",
+                                                         lambda row: row["load_factor"]))
+        self.close_fields(name)
         if run.comm.rank == 0:
             _posture_csv(path / f"{name}.csv", res.increments)
         return res
@@ -340,7 +343,8 @@ def run_task(task: Task, out: Any, config: Any = None, comm: MPI.Comm = MPI.COMM
              fe: bool = True, options: LiftingOptions | None = None,
              params: LoadModelParameters | None = None, force: bool = False,
              model: LiftingModel | None = None,
-             max_seconds: float | None = None, resume: bool = False) -> dict[str, Any]:
+             max_seconds: float | None = None, resume: bool = False,
+             fields: bool = False) -> dict[str, Any]:
     """Run a task and write ``out``: summary.json, postures CSV, one CSV per posture, figures.
 
     Returns the summary (the same on every rank). ``model`` reuses a built LiftingModel.
@@ -354,9 +358,11 @@ def run_task(task: Task, out: Any, config: Any = None, comm: MPI.Comm = MPI.COMM
     each written then renamed. ``resume``: continue the run in ``out`` (the same options, else
     an InputError): completed postures (converged or not) are kept, an interrupted one (killed,
     or stopped by the time budget) continues from its last mark, with the same numbers as an
-    uninterrupted run. Once every posture is complete the states are removed.
+    uninterrupted run. Once every posture is complete the states are removed. ``fields``:
+    each posture solved writes its fields, ``out/fields/posture_<i>.bp`` (time: the load
+    fraction; :mod:`spinefem.io.fields`).
     """
     options = options or (model.options if model is not None else LiftingOptions())
     study = LiftingStudy(task, config=config, fe=fe, options=options, load_params=params,
                          model=model, max_seconds=max_seconds)
-    return study.run(out, force=force, resume=resume, comm=comm)
+    return study.run(out, force=force, resume=resume, comm=comm, fields=fields)

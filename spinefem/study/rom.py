@@ -278,7 +278,9 @@ class RomStudy(Study):
         if partial and self.control == "moment" and partial.get("resume"):
             states, saved, resume = store.continue_from_mark(seg, partial, direction,
                                                              "direction")
-        recorder = _Recorder(self, seg, store, direction, states, saved)
+        recorder = self.tap_fields(seg, direction, _Recorder(self, seg, store, direction, states,
+                                                             saved),
+                                   "moment_Nm" if self.control == "moment" else "rotation_deg")
         if self.control == "moment":
             seg.moment(direction, self.moment_Nm, marks=ramp_fractions(self.moment_Nm,
                                                                         RECORD_MOMENTS_NM),
@@ -289,6 +291,7 @@ class RomStudy(Study):
                              marks=[i / 20 for i in range(1, 20)], callback=recorder)
             except _PeakReached:
                 pass
+        self.close_fields(direction)
         mirror = cache["mirror"] if check_mirror else (None, None)
         result = RomCase(direction, True, self.params, tuple(states), swelling=cache["swell"],
                          dofs=seg.dofs, newton_iterations=seg.solver.total_iterations - its0,

@@ -173,7 +173,7 @@ class StepwiseStudy(Study):
             log.info("step-wise protocol: stage %s (%d directions)", stage,
                      len(self.directions))
             study.run(None if run.path is None else run.path / "stages" / stage,
-                      force=run.force, resume=run.resume)
+                      force=run.force, resume=run.resume, fields=self.fields_dir is not None)
             self.studies[stage] = study
             self.curves.extend(study.curves)
 
