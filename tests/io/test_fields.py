@@ -237,3 +237,12 @@ def test_fields_needs_out():
     study = CompressionStudy(load_config(COARSE), force_N=100.0, segment="L4-L5")
     with pytest.raises(InputError, match="--fields needs --out"):
         study.run(None, fields=True)
+
+
+def test_lifting_fields_need_the_fe_model(out_dir):
+    from spinefem.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["lifting", "--canonical", "stoop_50kg", "--no-fe", "--fields",
+              "--out", str(out_dir / "lifting")])
+    assert exc.value.code == 2
