@@ -246,3 +246,15 @@ def test_lifting_fields_need_the_fe_model(out_dir):
         main(["lifting", "--canonical", "stoop_50kg", "--no-fe", "--fields",
               "--out", str(out_dir / "lifting")])
     assert exc.value.code == 2
+
+
+def test_fields_change_no_number(rom, out_dir):
+    out = out_dir / "rom_plain"
+    _cli([a for a in ROM if a != "--fields"] + ["--out", str(out)])
+
+    def numbers(path: Path) -> list[str]:
+        return [line for line in path.read_text().splitlines() if not line.startswith("#")]
+
+    with_fields, plain = _on_root(lambda: (numbers(rom[0] / "rom.csv"), numbers(out / "rom.csv")))
+    assert with_fields == plain and len(plain) > 5
+    assert not (out / "fields").exists()
