@@ -75,7 +75,7 @@ def boundary_faces(x: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def render(series: Path, out: Path, step: int = -1, scale: float = 1.0,
-           title: str | None = None) -> None:
+           title: str | None = None, view: tuple[float, float] = (20.0, -135.0)) -> None:
     """Draw the deformed boundary of the series' mesh at ``step`` into ``out`` (PNG)."""
     data = read_step(series, step)
     x = data["x"] + scale * data["u"]
@@ -91,11 +91,10 @@ def render(series: Path, out: Path, step: int = -1, scale: float = 1.0,
     ax.add_collection3d(Poly3DCollection(x[faces], facecolors=face_colors,
                                          edgecolors=(0, 0, 0, 0.25), linewidths=0.2))
     lo, hi = x.min(axis=0), x.max(axis=0)
-    centre, half = (lo + hi) / 2, (hi - lo).max() / 2
-    for axis, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
-        axis(c - half, c + half)
-    ax.set_box_aspect((1, 1, 1))
-    ax.view_init(elev=12, azim=-60)
+    for axis, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi, strict=True):
+        axis(a, b)
+    ax.set_box_aspect(hi - lo)  # true proportions
+    ax.view_init(elev=view[0], azim=view[1])
     ax.set_xlabel("x (mm, anterior)")
     ax.set_ylabel("y (mm, left)")
     ax.set_zlabel("z (mm)")
@@ -119,8 +118,11 @@ def main() -> None:
     parser.add_argument("--step", type=int, default=-1, help="step (default -1: the last)")
     parser.add_argument("--scale", type=float, default=1.0, help="displacement scale")
     parser.add_argument("--title", default=None)
+    parser.add_argument("--elev", type=float, default=20.0, help="view elevation (deg)")
+    parser.add_argument("--azim", type=float, default=-135.0,
+                        help="view azimuth (deg; the default looks from posterior right)")
     args = parser.parse_args()
-    render(args.series, args.out, args.step, args.scale, args.title)
+    render(args.series, args.out, args.step, args.scale, args.title, (args.elev, args.azim))
 
 
 if __name__ == "__main__":
