@@ -17,6 +17,11 @@ time step per call of :meth:`FieldSeries.write` (a converged increment) to three
 - ``NAME.json``: what the time is, the fields and their units, the step times, provenance.
 
 All three are rewritten by a redone case (the old ones are removed when the series opens).
+
+Reading the series outside ParaView: dolfinx 0.11 writes the cell count of a function-space
+mesh as ``NumberOfEntities`` while its ``vtk.xml`` schema names ``NumberOfCells`` (ParaView's
+VTX reader takes the cells from ``connectivity`` and ``types``, so it is not affected); scalar
+cell fields are stored with one component, shape (cells, 1).
 """
 
 from __future__ import annotations
