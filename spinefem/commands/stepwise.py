@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 
 from spinefem.commands.rom import add_load_options
+from spinefem.io import fields
 from spinefem.names import SEGMENTS, STAGES
 
 #: The directions Heuer et al. 2007 tabulate (spinefem.study.stepwise.HEUER_DIRECTIONS).
@@ -45,6 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true",
                         help="continue a run in --out (same options and configuration): "
                              "completed stages and directions are kept")
+    fields.add_argument(parser, "the moment in N*m (rotation in deg under --control rotation)")
 
 
 def parse_stages(text: str) -> list[str]:
@@ -76,5 +78,5 @@ def run(args: argparse.Namespace) -> int:
                           max_rotation_deg=args.max_rotation_deg, refine=args.refine,
                           swelling_dT=args.swelling_dT, experiments=experiments,
                           acceptance=evaluate_stepwise)
-    study.run(args.out, force=args.force, resume=args.resume)
+    study.run(args.out, force=args.force, resume=args.resume, fields=args.fields)
     return 0
