@@ -9,6 +9,7 @@ polygons given without repeating the first point, counter-clockwise seen from cr
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 
@@ -18,6 +19,8 @@ import numpy.typing as npt
 from spinefem.errors import InputError
 
 __all__ = [
+    "MAX_COORDINATE",
+    "MIN_AREA",
     "MIN_POINTS",
     "Curve",
     "area",
@@ -30,6 +33,11 @@ __all__ = [
 
 #: The fewest points a user outline may have.
 MIN_POINTS = 8
+#: The largest coordinate (mm) and the smallest enclosed area (mm^2) of a user outline: a lumbar
+#: disc is some 50 mm wide and encloses about 1500 mm^2, so anything outside these is in other
+#: units or degenerate.
+MAX_COORDINATE = 500.0
+MIN_AREA = 1.0
 
 
 def area(p: npt.ArrayLike) -> float:
@@ -117,6 +125,13 @@ def validate_outline(p: npt.ArrayLike, name: str = "outline") -> np.ndarray:
         raise InputError(f"{name}: {len(pts)} points given, at least {MIN_POINTS} are needed")
     if not np.all(np.isfinite(pts)):
         raise InputError(f"{name}: contains a non-finite coordinate")
+    if np.abs(pts).max() > MAX_COORDINATE:
+        raise InputError(f"{name}: a coordinate is beyond +-{MAX_COORDINATE:g} mm; give the "
+                         "outline in mm")
+    if abs(area(pts)) < MIN_AREA:
+        raise InputError(f"{name}: the outline encloses {abs(area(pts)):.3g} mm^2, less than "
+                         f"{MIN_AREA:g} mm^2; give a disc outline in mm (collinear or coincident "
+                         "points enclose nothing)")
     if self_intersects(pts):
         raise InputError(f"{name}: the outline self-intersects; give a simple closed polygon")
     if area(pts) < 0.0:
@@ -146,9 +161,14 @@ def load_outline(path: str | Path) -> np.ndarray:
     name = f"outline_csv '{path}'"
     if not path.is_file():
         raise InputError(f"{name}: file does not exist")
+    try:  # utf-8-sig: spreadsheets save CSV with a byte-order mark
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{name}: cannot read ({exc.__class__.__name__}); give a readable UTF-8 "
+                         "CSV file of x, y in mm") from None
     rows = []
-    with path.open(newline="", encoding="utf-8") as fh:
-        for lineno, row in enumerate(csv.reader(fh), start=1):
+    try:
+        for lineno, row in enumerate(csv.reader(io.StringIO(text, newline="")), start=1):
             if not row or row[0].lstrip().startswith("#"):
                 continue
             try:
@@ -157,7 +177,9 @@ def load_outline(path: str | Path) -> np.ndarray:
                 if not rows and lineno <= 2 and not _is_number(row[0]):
                     continue  # header line
                 raise InputError(f"{name}: line {lineno} is not two numbers x, y in mm: "
-                                 f"{','.join(row)!r}") from None
+                                 f"{','.join(row)[:60]!r}") from None
+    except csv.Error as exc:
+        raise InputError(f"{name}: not a CSV file ({exc}); give lines of x, y in mm") from None
     return validate_outline(np.array(rows, dtype=float).reshape(-1, 2), name)
 
 

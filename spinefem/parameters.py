@@ -68,7 +68,9 @@ def format_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, numbers.Integral):
-        return str(int(value))
+        text = str(int(value))
+        return text if len(text) <= 20 else f"{text[:8]}...({len(text)} digits)"
+
     if isinstance(value, numbers.Real):
         return repr(float(value))
     text = repr(value)
@@ -177,7 +179,10 @@ def _check_as(name: str, value: Any, t: Any, meta: Mapping[str, Any]) -> Any:
         return _check_tuple(name, value, t, meta)
     out = value
     if t is float:
-        out = value if type(value) is float else float(value)
+        try:
+            out = value if type(value) is float else float(value)
+        except OverflowError:  # an integer beyond the float range
+            out = math.inf
         if not math.isfinite(out):
             raise InputError(f"{name} = {format_value(value)}: must be a finite number"
                              f"{_in_unit(meta.get('unit', '-'))}")

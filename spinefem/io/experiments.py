@@ -86,7 +86,7 @@ def _data_path(name: str) -> Path:
 
 def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, dict[str, str]]], list[str]]:
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # spreadsheets write a byte-order mark
     except FileNotFoundError:
         raise InputError(f"{path}: file does not exist; give an existing CSV file") from None
     except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
