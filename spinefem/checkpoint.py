@@ -29,6 +29,9 @@ that the continuation of a study's case needs besides the model state.
 
 from __future__ import annotations
 
+import contextlib
+import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,11 +40,13 @@ from mpi4py import MPI
 
 import numpy as np
 
+from spinefem.errors import InputError
+
 if TYPE_CHECKING:
     from spinefem.segment import Segment
 
-__all__ = ["checkpoint", "load_mark_state", "load_state", "restore", "save_mark_state",
-           "save_state"]
+__all__ = ["checkpoint", "damaged_state_error", "load_mark_state", "load_state", "restore",
+           "save_mark_state", "save_state", "unreadable_state"]
 
 
 def checkpoint(seg: Segment) -> Any:
@@ -81,33 +86,88 @@ def save_state(seg: Segment, directory: str | Path) -> None:
         "followers": np.array([f.magnitude for f in seg.followers], dtype=float),
     }
     name = _rank_file(seg)
-    tmp = directory / f".{name}.tmp.npz"
-    np.savez(tmp, **data)
-    tmp.replace(directory / name)
+    _write_npz(directory / name, data)
     seg.comm.barrier()
 
 
-def _read(seg: Segment, path: Path) -> dict[str, Any] | None:
-    """The arrays of this rank's file, or None if there is none or it does not fit ``seg``."""
-    if not path.exists():
-        return None
+def _write_npz(path: Path, arrays: Mapping[str, Any]) -> None:
+    """Write ``arrays`` to ``path`` under a temporary name, then rename it.
+
+    A write that fails (a full disk) leaves no temporary file and raises an ``OSError`` that
+    names ``path``.
+    """
+    tmp = path.with_name(f".{path.name}.tmp.npz")
     try:
-        data = dict(np.load(path))
+        np.savez(tmp, **arrays)
+        tmp.replace(path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from exc
+
+
+#: what reading a damaged .npz file can raise (truncated or overwritten zip, bad CRC, garbage
+#: that numpy takes for a pickle and refuses)
+_DAMAGE = (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error)
+
+
+def unreadable_state(directory: str | Path) -> tuple[Path, str] | None:
+    """The first file of the saved state in ``directory`` that cannot be read whole, and why.
+
+    Every ``.npz`` file (of every rank, and the extra arrays) is read to its end, so a
+    truncated or overwritten file is found before a run relies on it. None: all can be read.
+    """
+    for path in sorted(Path(directory).glob("*.npz")):
+        if path.name.startswith("."):
+            continue  # a temporary of a killed write, never renamed
+        try:
+            with np.load(path) as data:
+                for key in data.files:
+                    data[key]
+        except _DAMAGE as exc:
+            return path, f"{type(exc).__name__}: {exc}".splitlines()[0][:120]
+    return None
+
+
+def damaged_state_error(path: Path, reason: str, directory: Path) -> InputError:
+    """The one-line error of a saved state file that cannot be read."""
+    return InputError(f"{path} is damaged ({reason}); delete {directory} (its case then starts "
+                      "again), or run without --resume into a new --out")
+
+
+def _read(seg: Segment, path: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """The arrays of this rank's file, or None if there is none or it does not fit ``seg``.
+
+    The second item says why a file that is there cannot be read (it is damaged), else None.
+    """
+    if not path.exists():
+        return None, None
+    try:
+        with np.load(path) as npz:
+            data = {key: npz[key] for key in npz.files}
+    except _DAMAGE as exc:
+        return None, f"{type(exc).__name__}: {exc}".splitlines()[0][:120]
+    try:
         fits = (int(data["dofs"]) == seg.dofs
                 and data["z"].size == seg.solver.z.getLocalSize()
                 and sorted(seg.bodies) == list(data["bodies"]))
-    except (OSError, ValueError, KeyError):
-        return None
-    return data if fits else None
+    except (KeyError, TypeError, ValueError):
+        fits = False
+    return (data if fits else None), None
 
 
 def load_state(seg: Segment, directory: str | Path) -> bool:
     """Load a state written by :func:`save_state` into ``seg`` (collective).
 
     Returns False, the model unchanged, if there is none for this number of ranks or it does not
-    fit this model (on any rank).
+    fit this model (on any rank). A file of it that is there but damaged (truncated, overwritten)
+    is an InputError on every rank that names the file.
     """
-    data = _read(seg, Path(directory) / _rank_file(seg))
+    path = Path(directory) / _rank_file(seg)
+    data, damage = _read(seg, path)
+    damaged = [(p, why) for p, why in seg.comm.allgather((str(path), damage)) if why]
+    if damaged:
+        raise damaged_state_error(Path(damaged[0][0]), damaged[0][1], Path(directory))
     if not seg.comm.allreduce(data is not None, op=MPI.LAND):
         return False
     assert data is not None
@@ -144,10 +204,8 @@ def save_mark_state(seg: Any, directory: str | Path,
     seg.save_state(directory)
     if extra is not None:
         name = f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz"
-        tmp = directory / f".{name}.tmp.npz"
         arrays: dict[str, Any] = {k: np.asarray(v) for k, v in extra.items()}
-        np.savez(tmp, **arrays)
-        tmp.replace(directory / name)
+        _write_npz(directory / name, arrays)
         seg.comm.barrier()
 
 
@@ -157,17 +215,24 @@ def load_mark_state(seg: Any, directory: str | Path,
 
     Returns the ``extra`` arrays of this rank (an empty dict when ``extra`` is False), or None,
     the model unchanged, when the state is missing, incomplete or does not fit this model (for
-    example another number of ranks).
+    example another number of ranks); an InputError on every rank when a file of it is damaged.
     """
     directory = Path(directory)
     arrays: dict[str, Any] = {}
     ok = directory.is_dir()
+    damage: tuple[str, str] | None = None
     if ok and extra:
+        path = directory / f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz"
         try:
-            with np.load(directory / f"extra_rank{seg.comm.rank}of{seg.comm.size}.npz") as data:
+            with np.load(path) as data:
                 arrays = {k: data[k] for k in data.files}
-        except (OSError, ValueError, KeyError):
+        except FileNotFoundError:  # another number of ranks
             ok = False
+        except _DAMAGE as exc:
+            damage = (str(path), f"{type(exc).__name__}: {exc}".splitlines()[0][:120])
+    damaged = [d for d in seg.comm.allgather(damage) if d is not None]
+    if damaged:
+        raise damaged_state_error(Path(damaged[0][0]), damaged[0][1], directory)
     if not seg.comm.allreduce(ok, op=MPI.LAND):
         return None
     if not seg.load_state(directory):

@@ -6,7 +6,9 @@ those with ``WRITES_OUTPUT = False``) also get ``--out DIR`` and ``--force``. He
 (dolfinx, gmsh) belong inside ``run`` so that ``spinefem --help`` is quick.
 
 Exit codes: 0 success, 1 internal error (a bug: traceback shown), 2 bad input (one line, no
-traceback), 3 non-convergence (one line; completed results kept), 130 interrupted.
+traceback), 3 non-convergence (one line; completed results kept), 4 a result could not be written
+(disk full, read-only or failing storage: one line; completed results kept, --resume continues),
+130 interrupted.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from collections.abc import Sequence
 from types import ModuleType
 
 from spinefem import __version__
-from spinefem.errors import EXIT_FAILURE, SpinefemError
+from spinefem.errors import EXIT_FAILURE, EXIT_STORAGE, SpinefemError, storage_message
 
 log = logging.getLogger(__name__)
 
@@ -50,7 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Finite element model of the human lumbar L4-L5-S1 segment (FEniCSx). "
                     "Run under MPI as: mpirun -n 2 spinefem COMMAND ...",
         epilog="exit codes: 0 success, 1 internal error, 2 bad input, 3 non-convergence "
-               "(completed results kept), 130 interrupted")
+               "(completed results kept), 4 a result could not be written (disk full; "
+               "completed results kept, --resume continues), 130 interrupted")
     parser.add_argument("--version", action="version", version=f"spinefem {__version__}")
     verbosity = parser.add_mutually_exclusive_group()
     verbosity.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -135,12 +138,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         _agree_and_exit(exc.exit_code, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
     except KeyboardInterrupt:
         _agree_and_exit(130, "interrupted")
-    except Exception:
-        import traceback
-
-        traceback.print_exc()
-        _agree_and_exit(EXIT_FAILURE, None)
+    except OSError as exc:
+        message = storage_message(exc)
+        if message is None:
+            _internal_error(exc)
+        _agree_and_exit(EXIT_STORAGE, message)
+    except Exception as exc:
+        _internal_error(exc)
     return int(code or 0)
+
+
+def _internal_error(exc: BaseException) -> None:
+    """An internal error (a bug): its traceback, then exit 1 on every rank."""
+    import traceback
+
+    traceback.print_exception(exc)
+    _agree_and_exit(EXIT_FAILURE, None)
 
 
 def script_main(fixed: Sequence[str], argv: Sequence[str] | None = None,

@@ -8,6 +8,7 @@ directory that already holds results is never overwritten without ``--force``.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime
 import io
@@ -49,7 +50,8 @@ def prepare_output_dir(out: str | Path, force: bool = False, resume: bool = Fals
         else:
             try:
                 out.mkdir(parents=True, exist_ok=True)
-                (out / MARKER).touch()
+                if not (out / MARKER).exists():  # a resumed run changes no file before its checks
+                    (out / MARKER).touch()
             except OSError as exc:
                 error = f"--out {out} cannot be created ({exc.strerror}); choose a writable path"
     error = comm.bcast(error, root=0)
@@ -59,14 +61,23 @@ def prepare_output_dir(out: str | Path, force: bool = False, resume: bool = Fals
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` by writing a temporary file beside it and renaming it."""
+    """Write ``data`` to ``path`` by writing a temporary file beside it and renaming it.
+
+    A write that fails (a full disk, say) leaves ``path`` as it was and no temporary file, and
+    raises an ``OSError`` that names ``path`` (see :func:`spinefem.errors.storage_message`).
+    """
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from exc
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:

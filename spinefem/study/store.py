@@ -27,12 +27,18 @@ from typing import Any
 
 from mpi4py import MPI
 
-from spinefem.checkpoint import load_mark_state, save_mark_state
+from spinefem.checkpoint import (
+    damaged_state_error,
+    load_mark_state,
+    save_mark_state,
+    unreadable_state,
+)
 from spinefem.errors import InputError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CaseStore", "check_resume_params", "config_sha256", "remove_temporaries"]
+__all__ = ["CaseStore", "check_resume_params", "config_sha256", "damaged_record",
+           "remove_temporaries"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -82,6 +88,12 @@ def check_resume_params(record: Any, stored: Mapping[str, Any] | None,
     fix = ("resume with the same configuration, use another --out, or --force to start again"
            if "config_sha256" in differ else "use another --out, or --force to start again")
     raise InputError(f"--resume: {record} was run with {' and '.join(parts)}; {fix}")
+
+
+def damaged_record(path: Path, reason: str) -> InputError:
+    """The one-line error of a case or run record that cannot be read (truncated, overwritten)."""
+    return InputError(f"--resume: {path} is damaged ({reason[:120]}); delete it (its case is "
+                      "then solved again), or run without --resume into a new --out")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -155,7 +167,12 @@ class CaseStore:
         path = self.record_path(name)
         if not path.exists():
             return None
-        data = json.loads(path.read_text())
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise damaged_record(path, f"{type(exc).__name__}: {exc}") from None
+        if not isinstance(data, dict):
+            raise damaged_record(path, f"a JSON {type(data).__name__}, not a record")
         if check:
             check_resume_params(path, data.get("params"), self.params)
         return data
@@ -178,8 +195,26 @@ class CaseStore:
             if data.get("complete") and keep(data):
                 done[name] = data
             elif not data.get("complete") and data.get("resume"):
+                self.check_state(name, data)
                 partial[name] = data
         return done, partial
+
+    def check_state(self, name: str, record: Mapping[str, Any]) -> None:
+        """Refuse to continue case ``name`` from a saved state that is damaged (rank 0).
+
+        The record's ``resume`` must name a state directory; every file of it there is read
+        whole (:func:`spinefem.checkpoint.unreadable_state`). A missing state is no error: the
+        case starts again.
+        """
+        assert self.directory is not None
+        info = record["resume"]
+        state = info.get("state_dir") if isinstance(info, dict) else None
+        if not isinstance(state, str) or not state or Path(state).name != state:
+            raise damaged_record(self.record_path(name), "its 'resume' names no state")
+        directory = self.directory / state
+        bad = unreadable_state(directory) if directory.is_dir() else None
+        if bad is not None:
+            raise InputError(f"--resume: {damaged_state_error(bad[0], bad[1], directory)}")
 
     def prepare(self, names: Iterable[str], resume: bool,
                 keep: Callable[[dict[str, Any]], bool] = lambda record: True,
