@@ -112,8 +112,9 @@ def validate_outline(p: npt.ArrayLike, name: str = "outline") -> np.ndarray:
     """Check a user outline and return it counter-clockwise and centred on its centroid.
 
     Raises InputError (one line naming ``name``) for fewer than MIN_POINTS points, non-finite
-    values, a self-intersecting polygon, or one that is not star-shaped about its centroid (the
-    O-grid joins the centroid region to every boundary point by straight radial lines).
+    values, a coordinate beyond MAX_COORDINATE mm, a self-intersecting polygon, one enclosing
+    less than MIN_AREA mm^2, or one that is not star-shaped about its centroid (the O-grid joins
+    the centroid region to every boundary point by straight radial lines).
     """
     pts = np.asarray(p, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 2:
@@ -128,12 +129,12 @@ def validate_outline(p: npt.ArrayLike, name: str = "outline") -> np.ndarray:
     if np.abs(pts).max() > MAX_COORDINATE:
         raise InputError(f"{name}: a coordinate is beyond +-{MAX_COORDINATE:g} mm; give the "
                          "outline in mm")
+    if self_intersects(pts):
+        raise InputError(f"{name}: the outline self-intersects; give a simple closed polygon")
     if abs(area(pts)) < MIN_AREA:
         raise InputError(f"{name}: the outline encloses {abs(area(pts)):.3g} mm^2, less than "
                          f"{MIN_AREA:g} mm^2; give a disc outline in mm (collinear or coincident "
                          "points enclose nothing)")
-    if self_intersects(pts):
-        raise InputError(f"{name}: the outline self-intersects; give a simple closed polygon")
     if area(pts) < 0.0:
         pts = pts[::-1].copy()
     pts = pts - centroid(pts)

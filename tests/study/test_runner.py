@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 
@@ -36,7 +37,7 @@ class _Model:
         if self.comm.rank == 0:
             directory.mkdir(parents=True, exist_ok=True)
         self.comm.barrier()
-        (directory / f"rank{self.comm.rank}of{self.comm.size}.npz").write_text("state")
+        np.savez(directory / f"rank{self.comm.rank}of{self.comm.size}.npz", z=np.zeros(1))
         self.comm.barrier()
 
     def load_state(self, directory):
