@@ -209,7 +209,7 @@ class CaseStore:
         assert self.directory is not None
         info = record["resume"]
         state = info.get("state_dir") if isinstance(info, dict) else None
-        if not isinstance(state, str) or not state or Path(state).name != state:
+        if not isinstance(state, str) or Path(state).name != state or state in ("", ".", ".."):
             raise damaged_record(self.record_path(name), "its 'resume' names no state")
         directory = self.directory / state
         bad = unreadable_state(directory) if directory.is_dir() else None
