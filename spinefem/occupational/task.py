@@ -33,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 import typing
+import unicodedata
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -246,6 +247,10 @@ def parse_task(data: dict[str, Any]) -> Task:
     kwargs: dict[str, Any] = {}
     if "name" in data:
         kwargs["name"] = check("task.name", data["name"], str)
+        control = [c for c in kwargs["name"] if unicodedata.category(c) == "Cc"]
+        if control:  # the name titles the figures and tables: one printable line
+            raise InputError(f"task.name = {format_value(kwargs['name'])}: contains the control "
+                             f"character U+{ord(control[0]):04X}; give one line of printable text")
     if "worker" in data:
         kwargs["worker"] = _build(Worker, data["worker"], "task.worker")
     if "load" in data:

@@ -120,3 +120,13 @@ def test_a_generated_sequence_is_read():
                                 str(tmp / "out")])
         assert code == 0, err
         assert (tmp / "out" / "postures.csv").read_text().count("stoop") == 2  # a row a level
+
+
+def test_a_name_with_a_control_character_is_one_line():
+    """Found by the fuzz test: such a name reached the figure titles (font warnings)."""
+    with scratch() as tmp:
+        path = tmp / "task.toml"
+        path.write_text('name = "bag\\u0092"\n')
+        code, _, err = run_cli(["-q", "lifting", "--task", str(path), "--no-fe", "--out",
+                                str(tmp / "out")])
+    assert code == 2 and "task.name" in err and "U+0092" in err, err
