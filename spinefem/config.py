@@ -38,7 +38,7 @@ from spinefem.geometry.grid import MeshDivisions
 from spinefem.mechanics.facets import FacetLaw
 from spinefem.mechanics.ligaments import LigamentOptions
 from spinefem.mechanics.solver import SolverParameters
-from spinefem.parameters import check, param, validate
+from spinefem.parameters import check, format_key, param, validate
 
 __all__ = [
     "FacetSprings",
@@ -209,7 +209,8 @@ def build(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
     unknown = sorted(set(data) - set(fields))
     if unknown:
         where = f"[{prefix}]" if prefix else "the top level"
-        raise InputError(f"config: unknown key '{prefix + '.' if prefix else ''}{unknown[0]}' in "
+        raise InputError(f"config: unknown key '{prefix + '.' if prefix else ''}"
+                         f"{format_key(unknown[0])}' in "
                          f"{where}; known keys: {', '.join(sorted(fields))}")
     kwargs = {}
     for name, value in data.items():

@@ -44,7 +44,7 @@ from typing import Any
 
 from spinefem.errors import InputError
 
-__all__ = ["check", "format_value", "param", "validate"]
+__all__ = ["check", "format_key", "format_value", "param", "validate"]
 
 _NO_META: Mapping[str, Any] = types.MappingProxyType({})
 
@@ -75,6 +75,11 @@ def format_value(value: Any) -> str:
         return repr(float(value))
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+def format_key(key: str) -> str:
+    """A key as a message shows it: itself if printable, else quoted with escapes (one line)."""
+    return key if key and key.isprintable() else repr(key)
 
 
 def validate(obj: Any, name: str | None = None) -> None:

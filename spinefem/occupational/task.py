@@ -41,7 +41,7 @@ from typing import Any
 
 from spinefem.config import read_toml
 from spinefem.errors import InputError
-from spinefem.parameters import check, format_value, param, validate
+from spinefem.parameters import check, format_key, format_value, param, validate
 
 __all__ = [
     "CANONICAL_TASKS",
@@ -222,7 +222,7 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise InputError(f"{prefix}.{unknown[0]}: unknown key; known keys: "
+        raise InputError(f"{prefix}.{format_key(unknown[0])}: unknown key; known keys: "
                          f"{', '.join(sorted(fields))}")
     kwargs = {name: check(f"{prefix}.{name}", value, hints[name], fields[name].metadata)
               for name, value in data.items()}
@@ -243,7 +243,8 @@ def parse_task(data: dict[str, Any]) -> Task:
     known = ("name", "worker", "load", "posture")
     unknown = sorted(set(data) - set(known))
     if unknown:
-        raise InputError(f"task.{unknown[0]}: unknown key; known keys: {', '.join(known)}")
+        raise InputError(f"task.{format_key(unknown[0])}: unknown key; known keys: "
+                         f"{', '.join(known)}")
     kwargs: dict[str, Any] = {}
     if "name" in data:
         kwargs["name"] = check("task.name", data["name"], str)
