@@ -38,7 +38,7 @@ from spinefem.geometry.grid import MeshDivisions
 from spinefem.mechanics.facets import FacetLaw
 from spinefem.mechanics.ligaments import LigamentOptions
 from spinefem.mechanics.solver import SolverParameters
-from spinefem.parameters import check, param, validate
+from spinefem.parameters import check, format_key, param, validate
 
 __all__ = [
     "FacetSprings",
@@ -209,7 +209,8 @@ def build(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
     unknown = sorted(set(data) - set(fields))
     if unknown:
         where = f"[{prefix}]" if prefix else "the top level"
-        raise InputError(f"config: unknown key '{prefix + '.' if prefix else ''}{unknown[0]}' in "
+        raise InputError(f"config: unknown key '{prefix + '.' if prefix else ''}"
+                         f"{format_key(unknown[0])}' in "
                          f"{where}; known keys: {', '.join(sorted(fields))}")
     kwargs = {}
     for name, value in data.items():
@@ -292,7 +293,7 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is not TOML
     except FileNotFoundError:
         raise InputError(f"{what}: file '{path}' does not exist; give an existing TOML "
                          "file") from None

@@ -33,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 import typing
+import unicodedata
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -40,7 +41,7 @@ from typing import Any
 
 from spinefem.config import read_toml
 from spinefem.errors import InputError
-from spinefem.parameters import check, format_value, param, validate
+from spinefem.parameters import check, format_key, format_value, param, validate
 
 __all__ = [
     "CANONICAL_TASKS",
@@ -221,7 +222,7 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise InputError(f"{prefix}.{unknown[0]}: unknown key; known keys: "
+        raise InputError(f"{prefix}.{format_key(unknown[0])}: unknown key; known keys: "
                          f"{', '.join(sorted(fields))}")
     kwargs = {name: check(f"{prefix}.{name}", value, hints[name], fields[name].metadata)
               for name, value in data.items()}
@@ -242,10 +243,15 @@ def parse_task(data: dict[str, Any]) -> Task:
     known = ("name", "worker", "load", "posture")
     unknown = sorted(set(data) - set(known))
     if unknown:
-        raise InputError(f"task.{unknown[0]}: unknown key; known keys: {', '.join(known)}")
+        raise InputError(f"task.{format_key(unknown[0])}: unknown key; known keys: "
+                         f"{', '.join(known)}")
     kwargs: dict[str, Any] = {}
     if "name" in data:
         kwargs["name"] = check("task.name", data["name"], str)
+        control = [c for c in kwargs["name"] if unicodedata.category(c) == "Cc"]
+        if control:  # the name titles the figures and tables: one printable line
+            raise InputError(f"task.name = {format_value(kwargs['name'])}: contains the control "
+                             f"character U+{ord(control[0]):04X}; give one line of printable text")
     if "worker" in data:
         kwargs["worker"] = _build(Worker, data["worker"], "task.worker")
     if "load" in data:
