@@ -35,8 +35,12 @@ PINTAR_SOURCE = ("Pintar et al. 1992, J Biomech 25:1351, Fig. 1 (mean force-elon
 
 
 def ligament_curves(config: Any, levels: tuple[str, ...] = LEVELS,
-                    max_elongation_mm: float = 5.0, points: int = 101) -> list[dict[str, Any]]:
+                    max_elongation_mm: float = 5.0, points: int = 101,
+                    elongation_mm: Any = None) -> list[dict[str, Any]]:
     """Force-elongation curve of every ligament and level (see the module docstring).
+
+    At ``points`` elongations from 0 to ``max_elongation_mm``, or at the given ``elongation_mm``
+    (mm, increasing).
 
     Returns one dict per (level, ligament): ``level, ligament, law, fibres,
     reference_length_mm, slack_length_mm, elongation_mm (array), force_N, stiffness_N_per_mm``.
@@ -46,7 +50,8 @@ def ligament_curves(config: Any, levels: tuple[str, ...] = LEVELS,
     from spinefem.segment import LEVEL_BODIES
 
     lm = build_landmarks(config.anatomy, tuple(levels))
-    d = np.linspace(0.0, max_elongation_mm, points)
+    d = (np.linspace(0.0, max_elongation_mm, points) if elongation_mm is None
+         else np.asarray(elongation_mm, dtype=float))
     out = []
     for level in levels:
         cranial, caudal = LEVEL_BODIES[level]
@@ -142,11 +147,15 @@ def _summary_table(curves: list[dict[str, Any]], ops: list[dict[str, Any]]
     return table
 
 
-def _corridor_reach() -> float:
-    """An elongation (mm) beyond the last corridor point of every ligament."""
+def _corridor_points() -> np.ndarray:
+    """0 and every elongation (mm) at which a Pintar corridor is given.
+
+    The model curves are evaluated there exactly, not interpolated from a sampled curve.
+    """
     from spinefem.io.reference import pintar_corridors
 
-    return 1.05 * max(c.elongation_mm[-1] for c in pintar_corridors().values())
+    return np.array(sorted({0.0, *(d for c in pintar_corridors().values()
+                                   for d in c.elongation_mm)}))
 
 
 def write_ligaments(config: Any, out: Path, levels: tuple[str, ...],
@@ -182,7 +191,7 @@ def write_ligaments(config: Any, out: Path, levels: tuple[str, ...],
     from spinefem.validation.ligaments import corridor_rows, failure_rows
 
     corridor = [r.to_json() for r in corridor_rows(
-        ligament_curves(config, levels, _corridor_reach(), points))]
+        ligament_curves(config, levels, elongation_mm=_corridor_points()))]
     failure = [r.to_json() for r in failure_rows(ops)]
     summary = {"study": "ligaments", "dataset": config.ligaments.dataset,
                "levels": list(levels), "max_elongation_mm": max_elongation_mm,

@@ -50,3 +50,17 @@ def test_failure_forces_and_peaks():
     assert row.case == "intact extension at 10 N*m"
     (ok,) = failure_rows(points[:1])
     assert ok.below and ok.to_json()["below"] is True
+
+
+def test_curves_scaled_onto_the_corridor_bounds_are_inside():
+    """The calibration's bounds put a curve on the corridor's edge: evaluated exactly there."""
+    from spinefem.calibration import config_set
+    from spinefem.measures.ligaments import _corridor_points
+    from spinefem.mechanics.ligaments.laws import corridor_scale_bounds
+
+    base = load_config(None, calibrated=False)
+    for end in (0, 1):
+        cfg = config_set(base, {f"ligaments.scale_{n}": corridor_scale_bounds(n)[end]
+                                for n in ("ALL", "PLL", "LF", "CL", "ISL", "SSL")})
+        rows = corridor_rows(ligament_curves(cfg, elongation_mm=_corridor_points()))
+        assert rows and all(r.inside for r in rows)
