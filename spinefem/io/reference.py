@@ -164,6 +164,14 @@ class L5S1Point:
                         self.rotation_deg, source_of(self.study))
 
 
+def _condition(path: Path, number: int, row: dict[str, str]) -> tuple[str, str, str, float]:
+    """(condition, stage, direction, moment N*m) of a row of the step-wise data."""
+    return (row["heuer_condition"],
+            _stage(path, number, row["heuer_condition"], row["model_stage"]),
+            _direction(path, number, row["direction"]),
+            _number(path, number, "moment_Nm", row["moment_Nm"], positive=True))
+
+
 @functools.cache
 def heuer_rom() -> tuple[StepwisePoint, ...]:
     """Every point of the step-wise ROM data (all conditions, four directions, 1-10 N*m)."""
@@ -172,10 +180,7 @@ def heuer_rom() -> tuple[StepwisePoint, ...]:
     out = []
     for number, row in rows:
         out.append(StepwisePoint(
-            row["heuer_condition"],
-            _stage(path, number, row["heuer_condition"], row["model_stage"]),
-            _direction(path, number, row["direction"]),
-            _number(path, number, "moment_Nm", row["moment_Nm"], positive=True),
+            *_condition(path, number, row),
             _number(path, number, "rotation_deg", row["rotation_deg"]),
             int(_number(path, number, "n", row["n"], positive=True)),
             _number(path, number, "lordosis_change_deg", row["lordosis_change_deg"]),
@@ -191,10 +196,7 @@ def heuer_pressure() -> tuple[PressurePoint, ...]:
     out = []
     for number, row in rows:
         out.append(PressurePoint(
-            row["heuer_condition"],
-            _stage(path, number, row["heuer_condition"], row["model_stage"]),
-            _direction(path, number, row["direction"]),
-            _number(path, number, "moment_Nm", row["moment_Nm"], positive=True),
+            *_condition(path, number, row),
             _number(path, number, "idp_MPa", row["idp_MPa"]),
             _range(path, number, "intact_range_MPa", row["intact_range_MPa"])))
     return tuple(out)
