@@ -58,14 +58,14 @@ def plot_ligaments(curves: list[dict[str, Any]], points: list[dict[str, Any]],
         shown = [f for c in curves if c["ligament"] == name
                  for f in np.asarray(c["force_N"])[np.asarray(c["elongation_mm"]) <= xmax]]
         if name in corridors:
-            c = corridors[name]
-            lo, hi = c.band(2.0)
-            ax.fill_between(c.elongation_mm, lo, hi, color="0.6", alpha=0.35, lw=0,
+            band = corridors[name]
+            lo, hi = band.band(2.0)
+            ax.fill_between(band.elongation_mm, lo, hi, color="0.6", alpha=0.35, lw=0,
                             label="Pintar 1992 mean +- 2 SD")
-            ax.plot(c.elongation_mm, c.force_N, "s", ms=3, color="0.3")
-            ax.plot([c.failure_elongation_mm], [c.failure_force_N], "x", color="k",
-                    label=f"failure {c.failure_force_N:.0f} N")
-            shown += [h for h, d in zip(hi, c.elongation_mm, strict=True) if d <= xmax]
+            ax.plot(band.elongation_mm, band.force_N, "s", ms=3, color="0.3")
+            ax.plot([band.failure_elongation_mm], [band.failure_force_N], "x", color="k",
+                    label=f"failure {band.failure_force_N:.0f} N")
+            shown += [h for h, d in zip(hi, band.elongation_mm, strict=True) if d <= xmax]
         else:
             for level in levels:
                 if (name, level) not in measured:
