@@ -45,7 +45,13 @@ from spinefem.errors import InputError
 from .data import CALIBRATION_STAGES, StageData
 from .forward import ModelCache, cases_of, evaluate_cases
 from .objective import objective
-from .parameters import Parameter, config_with, stage_parameters
+from .parameters import (
+    CORRIDOR_DATASET,
+    LIGAMENT_OF_STAGE,
+    Parameter,
+    config_with,
+    stage_parameters,
+)
 from .store import EvaluationStore, evaluation_key
 
 log = logging.getLogger(__name__)
@@ -132,6 +138,13 @@ class Calibration:
             if s not in CALIBRATION_STAGES:
                 raise InputError(f"stage {s!r} is not one of {', '.join(CALIBRATION_STAGES)}")
         self.stages = sorted(dict.fromkeys(self.stages), key=order.index)
+        ligament_stages = [s for s in self.stages if s in LIGAMENT_OF_STAGE]
+        if ligament_stages and self.config.ligaments.dataset != CORRIDOR_DATASET:
+            raise InputError(
+                f"calibrate: stages {', '.join(ligament_stages)} scale each ligament within its "
+                f"Pintar 1992 corridor, defined for ligaments.dataset = {CORRIDOR_DATASET!r} "
+                f"(the configuration has {self.config.ligaments.dataset!r}); set it in --config "
+                "or leave those stages out")
         self.store = EvaluationStore(self.out)
         #: the model kept between evaluations; one for the coarse and the fine configuration,
         #: so that at most one model is alive

@@ -34,10 +34,12 @@ from spinefem.config import FACET_SPRING_LABELS
 from spinefem.errors import InputError
 from spinefem.forms.sectors import Sector
 
-__all__ = ["FACET_LABELS", "LIGAMENT_OF_STAGE", "Parameter", "config_set", "config_values",
-           "config_with", "get_key", "set_key", "stage_parameters"]
+__all__ = ["CORRIDOR_DATASET", "FACET_LABELS", "LIGAMENT_OF_STAGE", "Parameter", "config_set",
+           "config_values", "config_with", "get_key", "set_key", "stage_parameters"]
 
 FACET_LABELS = FACET_SPRING_LABELS
+#: The ligament data set whose curves the ligament stages keep within Pintar's corridors.
+CORRIDOR_DATASET = "pintar1992_curves"
 #: The ligament each stage adds (``facets`` adds the intertransverse ligament with the arches,
 #: ``intact`` the supraspinous ligament).
 LIGAMENT_OF_STAGE = {"ALL": "ALL", "PLL": "PLL", "facets": "ITL", "CL": "CL", "LF": "LF",

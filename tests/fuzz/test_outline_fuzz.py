@@ -27,14 +27,18 @@ COARSE = ROOT / "tests" / "data" / "coarse.toml"
 
 @st.composite
 def star_points(draw: Any) -> list[tuple[float, float]]:
-    """A polygon star-shaped about the origin, counter-clockwise, 8 to 40 points, in mm."""
+    """A convex polygon, counter-clockwise, 8 to 40 points, in mm: star-shaped about its centroid.
+
+    The vertices lie on an ellipse (semi-axes 12-25 mm) at uneven angles, so the polygon is
+    convex and every ray from its centroid crosses it once, as the outline check requires.
+    """
     n = draw(st.integers(8, 40))
     steps = draw(st.lists(st.floats(0.2, 1.0), min_size=n, max_size=n))
     start = draw(st.floats(0.0, 2.0 * math.pi))
+    a, b = draw(st.floats(12.0, 25.0)), draw(st.floats(12.0, 25.0))
     total = sum(steps)
     angles = [start + 2.0 * math.pi * sum(steps[:i]) / total for i in range(n)]
-    radii = draw(st.lists(st.floats(12.0, 25.0), min_size=n, max_size=n))
-    return [(r * math.cos(a), r * math.sin(a)) for r, a in zip(radii, angles, strict=True)]
+    return [(a * math.cos(t), b * math.sin(t)) for t in angles]
 
 
 def _cells(points: list[tuple[float, float]]) -> list[list[str]]:

@@ -18,8 +18,15 @@ def _curve(name: str, factor: float) -> dict:
     return {"level": "L4-L5", "ligament": name, "elongation_mm": d, "force_N": f}
 
 
-def test_the_default_curves_lie_in_their_corridors():
-    curves = ligament_curves(load_config(None, calibrated=False), max_elongation_mm=25.0)
+def _pintar_config():
+    from spinefem.calibration import config_set
+
+    return config_set(load_config(None, calibrated=False),
+                      {"ligaments.dataset": "pintar1992_curves"})
+
+
+def test_the_measured_curves_lie_in_their_corridors():
+    curves = ligament_curves(_pintar_config(), max_elongation_mm=25.0)
     rows = corridor_rows(curves)
     assert {r.ligament for r in rows} == {"ALL", "PLL", "LF", "CL", "ISL", "SSL"}
     assert len(rows) == 2 * 6 * 4  # two levels, six ligaments, four points
@@ -58,9 +65,22 @@ def test_curves_scaled_onto_the_corridor_bounds_are_inside():
     from spinefem.measures.ligaments import _corridor_points
     from spinefem.mechanics.ligaments.laws import corridor_scale_bounds
 
-    base = load_config(None, calibrated=False)
+    base = _pintar_config()
     for end in (0, 1):
         cfg = config_set(base, {f"ligaments.scale_{n}": corridor_scale_bounds(n)[end]
                                 for n in ("ALL", "PLL", "LF", "CL", "ISL", "SSL")})
         rows = corridor_rows(ligament_curves(cfg, elongation_mm=_corridor_points()))
         assert rows and all(r.inside for r in rows)
+
+
+def test_the_stepwise_calibration_file_loads_with_the_measured_curves():
+    """docs/validation/calibration/stepwise.toml: the same over the shipped overlay or without."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "docs/validation/calibration/stepwise.toml"
+    cfg = load_config(path)
+    assert cfg == load_config(path, calibrated=False)
+    assert cfg.ligaments.dataset == "pintar1992_curves"
+    rows = corridor_rows(ligament_curves(cfg, elongation_mm=[0.0, *sorted(
+        {d for c in pintar_corridors().values() for d in c.elongation_mm})]))
+    assert all(r.inside for r in rows)

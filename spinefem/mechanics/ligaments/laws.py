@@ -17,18 +17,18 @@ Laws (frozen dataclasses; parameters are fields with unit/source/bounds metadata
 - :class:`PintarLaw`, d = l - l0 (mm): F = k d (linear), or with a toe of length dt:
   F = k d^2/(2 dt) for 0 < d < dt, F = k (d - dt/2) beyond (C1).
 
-Default data set: ``pintar1992_curves``. Each ligament is the mean whole-ligament
-force-elongation curve of Pintar et al. 1992 (Fig. 1, L4-S1 group, both levels): a
+Default data set: ``remus2021`` (the toe-region parameters of an open lumbosacral model, fitted
+as a whole, per level, with a CL), which the shipped calibration scaled. ``pintar1992_curves``
+is the set of the step-wise calibration: each ligament is the mean whole-ligament
+force-elongation curve of Pintar et al. 1992 (Fig. 1, L4-S1 group, both levels), a
 :class:`TabulatedLaw` through (0, 0), the means at 20, 40, 60 and 80 % of the failure elongation
-and the failure point, taut at the geometric length (no slack, no pre-tension). The calibration
+and the failure point, taut at the geometric length (no slack, no pre-tension); the calibration
 scales each curve only within its corridor, mean +- 2 SD where measured
-(:func:`corridor_scale_bounds`), so that every curve stays a measured one; forces beyond the
-failure force are flagged by the studies, not prevented by the law. The intertransverse ligament,
-which Pintar did not test, takes the linear stiffness of Chazal et al. 1985 (50 N/mm, both
-levels). The other sets: ``remus2021`` (the toe-region parameters of an open lumbosacral model,
-fitted as a whole, per level, with a CL), ``pintar1992`` (the linear stiffnesses per level, no CL)
-and ``bilinear`` (level-independent moduli). :class:`LigamentOptions` (a config section) picks
-the data set and a calibration force factor per ligament.
+(:func:`corridor_scale_bounds`). The intertransverse ligament, which Pintar did not test, takes
+the linear stiffness of Chazal et al. 1985 (50 N/mm, both levels). The other sets:
+``pintar1992`` (the linear stiffnesses per level, no CL) and ``bilinear`` (level-independent
+moduli). :class:`LigamentOptions` (a config section) picks the data set and a calibration force
+factor per ligament.
 """
 
 from __future__ import annotations
@@ -53,8 +53,8 @@ from spinefem.parameters import check, param, validate
 log = logging.getLogger(__name__)
 
 LIGAMENT_NAMES: tuple[str, ...] = ("ALL", "PLL", "LF", "CL", "ISL", "SSL", "ITL")
-DATASETS: tuple[str, ...] = ("pintar1992_curves", "remus2021", "bilinear", "pintar1992")
-DEFAULT_DATASET = "pintar1992_curves"
+DATASETS: tuple[str, ...] = ("remus2021", "pintar1992_curves", "bilinear", "pintar1992")
+DEFAULT_DATASET = "remus2021"
 
 _REMUS = "Remus et al. 2021 PLoS ONE (ArtiSynth lumbosacral model)"
 _BILINEAR = "BMC Musculoskelet Disord 2013;14:220 Table 1 (Goel/Shirazi-Adl)"
@@ -401,7 +401,7 @@ def corridor_scale_bounds(ligament: str, sds: float = CORRIDOR_SDS) -> tuple[flo
 
 
 def default_law(ligament: str, level: str, dataset: str = DEFAULT_DATASET) -> LigamentLaw:
-    """The law of ``ligament`` at ``level`` from ``dataset`` (default ``pintar1992_curves``)."""
+    """The law of ``ligament`` at ``level`` from ``dataset`` (default ``remus2021``)."""
     if dataset == "pintar1992_curves":
         if level not in LEVELS:
             raise InputError(f"ligament level {level!r} unknown; expected one of {LEVELS}")
@@ -444,8 +444,9 @@ _SCALE = "calibration factor on the data set's force (1 = as published)"
 class LigamentOptions:
     """Which data set gives the ligament laws, and a calibration force factor per ligament."""
 
-    dataset: str = param(DEFAULT_DATASET, "-", "spinefem: the measured whole-ligament curves "
-                         "(Pintar 1992) that the calibration keeps within their corridors",
+    dataset: str = param(DEFAULT_DATASET, "-", "spinefem: Remus 2021 is the calibrated set with "
+                         "per-level values for all seven ligaments; pintar1992_curves the "
+                         "measured curves the step-wise calibration keeps in their corridors",
                          choices=DATASETS)
     scale_ALL: float = param(1.0, "-", _SCALE, (0.0, math.inf))
     scale_PLL: float = param(1.0, "-", _SCALE, (0.0, math.inf))
