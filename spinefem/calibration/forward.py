@@ -193,8 +193,11 @@ def _rom_case(seg: Any, case: str, data: StageData, increments: int,
 
     direction, preload = parse_rom_case(case)
     index, sign = primary_index(direction)
+    # the points this case's curve is read at: its own, and those of its mirror image, which it
+    # stands for when the right side is taken from the left
     pts = [p for i, p in enumerate(data.rom)
-           if rom_case(p.direction, data.preload_of(i)) == case]
+           if case in (rom_case(p.direction, data.preload_of(i)),
+                       computed_case(rom_case(p.direction, data.preload_of(i)), True))]
     peak_m = max([p.moment_Nm for p in pts]
                  + [p.moment_Nm for p in data.moment_pressures if preload == 0.0
                     and p.direction == direction])

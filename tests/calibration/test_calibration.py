@@ -488,3 +488,19 @@ def test_command_rejects_bad_options(mpi_tmp_path):
         with pytest.raises(SystemExit) as exc:
             main(["-q", "calibrate", "--out", str(mpi_tmp_path / "bad"), *bad])
         assert exc.value.code == 2
+
+
+def test_a_mirrored_case_is_run_to_the_moments_of_the_side_it_stands_for():
+    """--one-side with data on the right side only: the left case runs to the right's moments."""
+    from spinefem.io.experiments import RomPoint
+
+    data = cal.StageData("disc", (RomPoint("L4-L5", "lateral_bending_right", "disc", 2.5, 1.0,
+                                           "t"),))
+    assert cal.cases_of(data, one_side=True) == [("rom", "lateral_bending_left")]
+    results = cal.evaluate_cases(load_config(COARSE, calibrated=False), "disc", data,
+                                 increments=4, comm=MPI.COMM_WORLD, one_side=True)
+    (res,) = results
+    # run to the rotation limit of the right side's points, max(4, 1.6 x 1.0) deg, short of
+    # 2.5 N*m on this disc (the objective extrapolates from there)
+    assert res["ok"] and len(res["moment_Nm"]) >= 2
+    assert max(res["rotation_deg"]) == pytest.approx(4.0, rel=1e-6)

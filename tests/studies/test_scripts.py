@@ -204,7 +204,8 @@ def test_calibrate_one_evaluation(work):
             "--out", str(out))
     (stage,) = _summary(out)["stages"]
     assert stage["stage"] == "disc" and stage["evaluations"] == 1
-    assert stage["objective_best"] == pytest.approx(0.6511467951301084, rel=FE)
+    # the disc stage against Heuer 2007's w/oALL condition, misses in units of their tolerance
+    assert stage["objective_best"] == pytest.approx(2.8060694138978004, rel=FE)
     assert "[values.swelling]" in installed.read_text()
 
 
