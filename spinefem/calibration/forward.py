@@ -1,14 +1,16 @@
 """The forward model of the calibration: the model values of one parameter vector.
 
-One evaluation runs independent cases: one per ROM direction of the stage's data and, with
-pressure targets, one pressure case. The L4-L5 :class:`~spinefem.segment.Segment` of the stage
-is swollen once per rank group and evaluation, and each case starts from that swollen neutral
-state:
+One evaluation runs independent cases: one per ROM case of the stage's data (a direction, with
+a follower preload where the data has one) and, with pressure targets, one pressure case. The
+:class:`~spinefem.segment.Segment` of the stage's data (``StageData.segment``: L4-L5, or L5-S1
+for the L5-S1 stage) is swollen once per rank group and evaluation, and each case starts from
+that swollen neutral state:
 
-- ``("rom", direction)``: rotation control to a limit well beyond the largest target rotation,
-  the reaction moment read out at each increment, stopped once the largest target moment is
-  reached. Rotation control converges in a few Newton iterations per increment; pure moment
-  control from the neutral state cuts back in the soft neutral zone.
+- ``("rom", case)``: the preload if any, then rotation control to a limit well beyond the
+  largest target rotation, the reaction moment, the level's rotation and its nucleus pressure
+  read out at each increment, stopped once the largest target moment is reached. Rotation
+  control converges in a few Newton iterations per increment; pure moment control from the
+  neutral state cuts back in the soft neutral zone.
 - ``("pressure", "")``: a 2000 N follower compression; the nucleus pressure at its end, and the
   unloaded one after the swelling.
 
