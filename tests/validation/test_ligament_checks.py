@@ -81,6 +81,7 @@ def test_the_stepwise_calibration_file_loads_with_the_measured_curves():
     cfg = load_config(path)
     assert cfg == load_config(path, calibrated=False)
     assert cfg.ligaments.dataset == "pintar1992_curves"
-    rows = corridor_rows(ligament_curves(cfg, elongation_mm=[0.0, *sorted(
-        {d for c in pintar_corridors().values() for d in c.elongation_mm})]))
-    assert all(r.inside for r in rows)
+    from spinefem.measures.ligaments import _corridor_points
+
+    rows = corridor_rows(ligament_curves(cfg, elongation_mm=_corridor_points()))
+    assert rows and all(r.inside for r in rows)
