@@ -34,6 +34,7 @@ from spinefem.errors import InputError
 from spinefem.io.experiments import PressureTarget, RomPoint
 from spinefem.names import CALIBRATION_STAGES, L5S1_STAGE
 from spinefem.validation.acceptance import LEVEL
+from spinefem.validation.stepwise import IDP_MOMENTS_NM, ROM_MOMENTS_NM
 
 log = logging.getLogger(__name__)
 
@@ -46,9 +47,9 @@ __all__ = ["CALIBRATION_STAGES", "FIT_MOMENTS_NM", "L5S1_STAGE", "PRESSURE_CASES
 PRESSURE_CASES = ("compression_2000N_nucleus_pressure", "unloaded_lying_prone")
 #: The moments (N*m) at which the step-wise ROM is fitted (the acceptance moments; the 1 N*m
 #: points lie in the neutral zone, whose width the specimens' hysteresis sets).
-FIT_MOMENTS_NM = (2.5, 5.0, 7.5, 10.0)
+FIT_MOMENTS_NM = ROM_MOMENTS_NM
 #: The moments (N*m) at which the pressure under flexion is fitted.
-PRESSURE_MOMENTS_NM = (5.0, 7.5, 10.0)
+PRESSURE_MOMENTS_NM = IDP_MOMENTS_NM
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from spinefem.errors import InputError
+from spinefem.validation.stepwise import IDP_ABS_MPA, IDP_REL, ROM_ABS_DEG, ROM_REL
 
 from .data import PRESSURE_CASES, StageData, rom_case
 from .forward import computed_case
@@ -37,10 +38,11 @@ from .forward import computed_case
 __all__ = ["NORMS", "PRESSURE_TOLERANCE", "ROM_TOLERANCE", "extrapolated_rotation_at",
            "objective", "tolerance_of"]
 
-#: Tolerance of a ROM point: (absolute deg, relative) -> max of the two.
-ROM_TOLERANCE = (0.5, 0.25)
+#: Tolerance of a ROM point: (absolute deg, relative) -> max of the two (the step-wise
+#: acceptance's, :mod:`spinefem.validation.stepwise`).
+ROM_TOLERANCE = (ROM_ABS_DEG, ROM_REL)
 #: Tolerance of a pressure: (absolute MPa, relative) -> max of the two.
-PRESSURE_TOLERANCE = (0.05, 0.30)
+PRESSURE_TOLERANCE = (IDP_ABS_MPA, IDP_REL)
 
 
 def tolerance_of(value: float, tolerance: tuple[float, float]) -> float:

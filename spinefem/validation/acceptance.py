@@ -195,14 +195,6 @@ def acceptance_rows(results: Sequence[Result],
 # the calibration's checks of its best evaluations
 
 
-def _rom_check(target: RomTarget, r: dict[str, Any]) -> tuple[str, str, str]:
-    ok = abs(r["relative_error"]) <= target.tolerance
-    return (f"{target.stage} {r['direction']} at {r['moment_Nm']:g} N*m within "
-            f"{100 * target.tolerance:.0f} % of {r['experiment']:g} deg",
-            f"{r['model']:.2f} deg ({100 * r['relative_error']:+.0f} %)",
-            "met" if ok else "NOT met")
-
-
 def calibration_checks(rows_by_stage: dict[str, list[dict[str, Any]]]
                        ) -> list[tuple[str, str, str]]:
     """The targets checked on a calibration's residual tables: (check, model, verdict).
@@ -213,13 +205,16 @@ def calibration_checks(rows_by_stage: dict[str, list[dict[str, Any]]]
     30 %)); the pressure under 2000 N by the experiment's mean +- SD, the unloaded pressure by
     :data:`UNLOADED_PRESSURE_MPA`.
     """
+    from spinefem.validation.stepwise import IDP_ABS_MPA, IDP_REL, ROM_ABS_DEG, ROM_REL
+
     out = []
     for stage, rows in rows_by_stage.items():
         for r in rows:
             if r["moment_Nm"] is not None:
                 rom = r["kind"] == "rom"
-                unit, tol = ("deg", "max(0.5 deg, 25 %)") if rom else ("MPa",
-                                                                       "max(0.05 MPa, 30 %)")
+                unit, tol = (("deg", f"max({ROM_ABS_DEG:g} deg, {100 * ROM_REL:.0f} %)")
+                             if rom else
+                             ("MPa", f"max({IDP_ABS_MPA:g} MPa, {100 * IDP_REL:.0f} %)"))
                 ok = math.isfinite(r["model"]) and abs(r.get("residual", math.inf)) <= 1.0
                 what = "ROM" if rom else "pressure"
                 out.append((f"{stage} {what} {r['direction']} at {r['moment_Nm']:g} N*m within "
