@@ -37,6 +37,19 @@ def evaluation_key(stage: str, base: dict[str, Any], params: Sequence[Parameter]
     return f"{stage}-{hashlib.sha256(blob.encode()).hexdigest()[:16]}"
 
 
+def _read_record(path: Path, key: str) -> tuple[dict[str, Any] | None, str | None]:
+    """(record, None), or (None, why it cannot be replayed): unreadable, or not an evaluation."""
+    try:
+        rec = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+    if not isinstance(rec, dict):
+        return None, f"a JSON {type(rec).__name__}, not an evaluation record"
+    if rec.get("key") != key or not isinstance(rec.get("cases"), list):
+        return None, "not the evaluation its name says (its 'key' or 'cases' do not match)"
+    return rec, None
+
+
 class EvaluationStore:
     """The evaluation records of one calibration output directory.
 
@@ -58,10 +71,15 @@ class EvaluationStore:
         from mpi4py import MPI
 
         comm = MPI.COMM_WORLD
-        rec = None
+        got: tuple[dict[str, Any] | None, str | None] = (None, None)
         if (comm.rank == 0 or not collective) and key and self.path(key).is_file():
-            rec = json.loads(self.path(key).read_text())
-        return comm.bcast(rec, root=0) if collective else rec
+            got = _read_record(self.path(key), key)
+        rec, problem = comm.bcast(got, root=0) if collective else got
+        if problem is not None:
+            from spinefem.study.store import damaged_record
+
+            raise damaged_record(self.path(key or ""), problem)
+        return rec
 
     def replay(self, key: str, resume: bool) -> dict[str, Any] | None:
         """The stored record of ``key`` to replay (with ``resume`` or if seen), else None.
