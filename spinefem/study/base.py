@@ -26,7 +26,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from mpi4py import MPI
 
@@ -69,6 +69,10 @@ class Study:
         """The names of the case records the run writes (``DIR/cases/NAME.json``)."""
         raise NotImplementedError
 
+    #: the entries every complete case record holds (non-empty lists or tables), checked on
+    #: --resume so that a damaged record is an error, not a result
+    record_keys: ClassVar[tuple[str, ...]] = ()
+
     def keep(self, record: dict[str, Any]) -> bool:
         """Whether a complete stored ``record`` is kept on --resume (else solved again)."""
         return True
@@ -87,7 +91,7 @@ class Study:
         if out is None:
             return Run(None, force, resume, comm, CaseStore(None, self.params, comm))
         path = prepare_output_dir(out, force=force, resume=resume, comm=comm)
-        store = CaseStore(path / "cases", self.params, comm)
+        store = CaseStore(path / "cases", self.params, comm, self.record_keys)
         done, partial = on_root(comm, lambda: store.prepare(self.case_names(), resume,
                                                             self.keep))
         return Run(path, force, resume, comm, store, done, partial)

@@ -14,7 +14,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from mpi4py import MPI
 
@@ -248,6 +248,8 @@ class CompressionStudy(Study):
     force, the IDP, height loss, bulge by sector, nucleus stresses and the mid-sagittal stress
     path of every disc. The single model runs on all ranks of COMM_WORLD.
     """
+
+    record_keys: ClassVar[tuple[str, ...]] = ("increments",)
 
     config: Any
     force_N: float = 2000.0

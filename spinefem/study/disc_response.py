@@ -12,7 +12,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from mpi4py import MPI
 
@@ -91,6 +91,8 @@ class DiscResponseStudy(Study):
     group swells its model once per stage and returns to the swollen neutral state before each
     direction. Bulge and height are measured from that neutral state.
     """
+
+    record_keys: ClassVar[tuple[str, ...]] = ("states",)
 
     config: Any
     segment: str = "L4-L5"

@@ -16,7 +16,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -191,6 +191,8 @@ class RomStudy(Study):
     the moment ramps; the rotations are measured from the preloaded equilibrium. 0 (default):
     no preload step at all.
     """
+
+    record_keys: ClassVar[tuple[str, ...]] = ("states",)
 
     config: Any
     segment: str = "L4-S1"

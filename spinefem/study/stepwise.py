@@ -183,7 +183,8 @@ class StepwiseStudy(Study):
             def check() -> None:
                 for stage in self.stages:
                     study = self._study(stage)
-                    CaseStore(path / "stages" / stage / "cases", study.params).read_cases(
+                    CaseStore(path / "stages" / stage / "cases", study.params,
+                              required=study.record_keys).read_cases(
                         study.case_names(), study.keep)
                 remove_temporaries(path)  # the stages' own: by their RomStudy.run
 

@@ -129,6 +129,9 @@ class CaseStore:
     ``params``: what defines the run, checked against the stored records on --resume.
     ``comm``: the ranks that solve the cases written through this store (:meth:`on` gives the
     store of a group of ranks); records are written by its rank 0.
+    ``required``: the entries a complete record must hold, each a non-empty list or table (the
+    study's :attr:`~spinefem.study.base.Study.record_keys`); a complete record without them is
+    damaged, not a result.
 
     The methods marked *rank 0* touch files only and are called on one rank (inside
     :func:`spinefem.study.runner.on_root`); the others are collective on ``comm``.
@@ -137,6 +140,7 @@ class CaseStore:
     directory: Path | None
     params: Mapping[str, Any]
     comm: Any = dataclasses.field(default_factory=lambda: MPI.COMM_WORLD)
+    required: tuple[str, ...] = ()
 
     @property
     def active(self) -> bool:
@@ -192,12 +196,22 @@ class CaseStore:
             data = self.read(name, check=check)
             if data is None:
                 continue
+            if data.get("complete"):
+                self.check_complete(name, data)
             if data.get("complete") and keep(data):
                 done[name] = data
             elif not data.get("complete") and data.get("resume"):
                 self.check_state(name, data)
                 partial[name] = data
         return done, partial
+
+    def check_complete(self, name: str, record: Mapping[str, Any]) -> None:
+        """Refuse a complete record of case ``name`` without :attr:`required` (rank 0)."""
+        missing = [k for k in self.required
+                   if not isinstance(record.get(k), (list, dict)) or not record.get(k)]
+        if missing:
+            raise damaged_record(self.record_path(name),
+                                 f"a complete record without {', '.join(missing)}")
 
     def check_state(self, name: str, record: Mapping[str, Any]) -> None:
         """Refuse to continue case ``name`` from a saved state that is damaged (rank 0).

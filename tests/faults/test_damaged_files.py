@@ -1,5 +1,6 @@
 """A record or saved state of a study, truncated or overwritten with garbage, then --resume: one
-line that names the file and the way out, exit 2, and not one file on disk changed.
+line that names the file and the way out, exit 2, and not one file on disk changed. The same
+for a complete record that is valid JSON but has no states.
 
 The damaged run is a rom study (coarse L4-L5 disc, flexion then extension, serially) killed once
 extension saved its second mark: flexion.json is a complete case record, extension.json an
@@ -10,6 +11,7 @@ uninterrupted run.
 
 from __future__ import annotations
 
+import json
 import shutil
 import signal
 
@@ -40,12 +42,17 @@ def _damage(path, how):
     data = path.read_bytes()
     if how == "truncated":
         path.write_bytes(data[: len(data) // 2])
+    elif how == "without states":  # valid JSON, but not the result it says it is
+        record = json.loads(data)
+        del record["states"]
+        path.write_text(json.dumps(record))
     else:
         path.write_bytes(b"\x89garbage\x00" * 16)
 
 
-@pytest.mark.parametrize("how", ["truncated", "garbage"])
-@pytest.mark.parametrize("what", list(DAMAGED))
+@pytest.mark.parametrize("what, how", [
+    *((what, how) for what in DAMAGED for how in ("truncated", "garbage")),
+    ("complete record", "without states")])
 def test_resume_refuses_a_damaged_file_and_changes_nothing(killed, tmp_path, what, how):
     out = tmp_path / "out"
     shutil.copytree(killed, out)
