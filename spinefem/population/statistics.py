@@ -26,7 +26,8 @@ import numpy as np
 
 from spinefem.names import LEVELS
 
-__all__ = ["Limit", "distribution", "exceedance", "limits", "summarise"]
+__all__ = ["Limit", "distribution", "distribution_table", "exceedance", "exceedance_table",
+           "limits", "summarise"]
 
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 
@@ -117,3 +118,21 @@ def summarise(records: Sequence[Mapping[str, Any]], outputs: Sequence[str],
                                   **exceedance(columns[lim.column], lim.value, failed)}
                        for lim in judged},
     }
+
+
+def distribution_table(summary: Mapping[str, Any]) -> tuple[list[str], list[list[Any]]]:
+    """The summary table of the distributions: one row per output column (``summary.csv``)."""
+    keys = ["n", "mean", "sd", "min", *(f"p{round(100 * p):02d}" for p in QUANTILES), "max"]
+    rows = [[column, *(d.get(k, math.nan) for k in keys)]
+            for column, d in summary["distributions"].items()]
+    return ["output", *keys], rows
+
+
+def exceedance_table(summary: Mapping[str, Any]) -> tuple[list[str], list[list[Any]]]:
+    """The table of the exceedance probabilities: one row per limit (``exceedance.csv``)."""
+    keys = ["column", "limit", "unit", "exceeding", "n", "failed", "p", "ci_low", "ci_high",
+            "p_if_failed_below", "p_if_failed_above", "confidence", "source"]
+    rows = [[name, *(e.get(k, math.nan) for k in keys)]
+            for name, e in summary["exceedance"].items()]
+    return ["limit_name", *keys], rows
+

@@ -7,6 +7,9 @@ on rank 0 writes into ``out``:
 
 - ``samples.csv``: one row per sample, its inputs, status, error and every output (so users
   can redo any statistic), ``inputs.csv``: the drawn inputs (written before any solve);
+- ``summary.csv`` (the summary table: n, mean, SD, min, quantiles, max of every output) and
+  ``exceedance.csv`` (every limit: k of n above it, p, its 95 % interval, the failed-sample
+  bounds, the source);
 - ``summary.json``: counts by status and the failures with their errors, the distribution of
   every output per level, the exceedance probability of every limit with its 95 % interval,
   the surrogate's cross-validated errors, the Sobol indices, the distributions used (with
@@ -221,6 +224,12 @@ def _finish(path: Path, store: SampleStore, dist: Distributions, base: chain.Bas
     summary["seconds"] = ran[1]
     summary["provenance"] = provenance(base.config, mesh=mesh, comm=comm, engine=engine)
     atomic_write_json(path / "summary.json", summary)
+    for name, table in (("summary.csv", statistics.distribution_table),
+                        ("exceedance.csv", statistics.exceedance_table)):
+        header, rows = table(summary)
+        counts = ", ".join(f"{k} {v}" for k, v in summary["status"].items())
+        atomic_write_csv(path / name, header, rows, comments=[
+            f"{summary['samples']} samples ({counts}); only the ok ones enter"])
     try:
         from spinefem.plots.population import plot_exceedance, plot_histograms, plot_sobol
 

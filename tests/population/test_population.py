@@ -79,6 +79,12 @@ def test_every_sample_is_recorded_with_its_inputs_and_outputs(first):
     assert rows[0].startswith("index,load_mass,disc_height,annulus_fibres,status")
     assert len(rows) == 5
     assert (out / "histograms.png").is_file() and (out / "exceedance.png").is_file()
+    table = [ln for ln in (out / "summary.csv").read_text().splitlines()
+             if not ln.startswith("#")]
+    assert table[0].startswith("output,n,mean,sd") and len(table) == 1 + len(summary[
+        "distributions"])
+    limits = (out / "exceedance.csv").read_text()
+    assert "niosh_action_L5-S1" in limits and "fibre_strain," in limits
 
 
 def test_resume_keeps_finished_samples_untouched(first):

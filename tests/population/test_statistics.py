@@ -53,6 +53,27 @@ def test_distribution_and_summary_leave_failed_samples_out():
     assert (e["exceeding"], e["n"], e["failed"]) == (2, 8, 2)  # 1.2 and 1.4 of 0 .. 1.4
 
 
+def test_summary_tables_hold_every_output_and_every_limit():
+    x = np.arange(10.0)[:, None]
+    outs = [{"idp_L4L5_MPa": float(v), "fibre_strain_p95_max": 0.2 * float(v)} for v in x[:, 0]]
+    lim = statistics.Limit("strain", "fibre_strain_p95_max", 1.0, "-", "test source")
+    s = statistics.summarise(_records(x, outs, ["ok"] * 9 + ["invalid"]),
+                             ["idp_L4L5_MPa", "fibre_strain_p95_max"], [lim])
+    header, rows = statistics.distribution_table(s)
+    assert header[:4] == ["output", "n", "mean", "sd"] and "p95" in header
+    by = {r[0]: dict(zip(header, r, strict=True)) for r in rows}
+    assert set(by) == {"idp_L4L5_MPa", "fibre_strain_p95_max"}
+    assert by["idp_L4L5_MPa"]["n"] == 9 and by["idp_L4L5_MPa"]["mean"] == pytest.approx(4.0)
+    assert by["fibre_strain_p95_max"]["max"] == pytest.approx(1.6)
+    header, rows = statistics.exceedance_table(s)
+    (row,) = rows
+    e = dict(zip(header, row, strict=True))
+    # 1.2, 1.4, 1.6 of the nine ok samples are above 1.0
+    assert (e["limit_name"], e["exceeding"], e["n"], e["failed"]) == ("strain", 3, 9, 1)
+    assert e["p"] == pytest.approx(1 / 3) and e["ci_low"] < e["p"] < e["ci_high"]
+    assert e["source"] == "test source" and e["limit"] == 1.0
+
+
 def test_default_limits_name_their_sources():
     names = {lim.name: lim for lim in statistics.limits()}
     assert names["fibre_strain"].value == pytest.approx(0.10)
