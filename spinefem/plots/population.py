@@ -20,6 +20,8 @@ _PANELS = (("idp_{v}_MPa", "nucleus pressure (MPa)", "idp_in_vivo_round_back"),
            ("fibre_strain_p95_{v}", "fibre strain, 95 % volume quantile (-)", "fibre_strain"),
            ("fibre_stress_p95_{v}_MPa", "fibre stress, 95 % volume quantile (MPa)",
             "fibre_stress"),
+           ("surface_circumferential_max_{v}_pct",
+            "outer-annulus surface strain, circumferential (%)", ""),
            ("compression_{v}_N", "disc compression, load model (N)", "niosh_action_{lv}"))
 
 
@@ -43,10 +45,10 @@ def _short(source: str) -> str:
 
 def plot_histograms(records: Sequence[Mapping[str, Any]], path: Any, limits: Sequence[Any]
                     ) -> None:
-    """One row per level: histograms of pressure, fibre strain and stress, compression."""
+    """One row per level: pressure, fibre strain and stress, surface strain, compression."""
     plt = _plt()
     by_name = {lim.name: lim for lim in limits}
-    fig, axes = plt.subplots(len(LEVELS), len(_PANELS), figsize=(15, 6.5), squeeze=False)
+    fig, axes = plt.subplots(len(LEVELS), len(_PANELS), figsize=(18, 6.5), squeeze=False)
     n_ok = sum(1 for r in records if r["status"] == "ok")
     for row, lv in zip(axes, LEVELS, strict=True):
         v = lv.replace("-", "")
