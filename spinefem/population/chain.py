@@ -4,7 +4,9 @@
 loaded, the link-segment parameters) by their targets (:mod:`spinefem.population.distributions`).
 The load model's disc wedge angles follow the sampled anatomy: each level's wedge is the base
 load model's plus the change of the FE disc's wedge (``DiscAnatomy.wedge_angle_deg``) from the
-base anatomy, so the nominal worker gives the loads of ``spinefem lifting``.
+base anatomy, so the nominal worker gives the loads of ``spinefem lifting``. An offset on the
+load distance of a task that leaves it to the posture (the stoop, the carries) is an offset
+from the distance the load model derives for the sampled worker and posture.
 
 :func:`run_sample` is the whole chain on a communicator: a :class:`LiftingModel` of the sample's
 configuration (its own mesh, its own swelling pre-step), every posture of the task ramped from
@@ -61,6 +63,9 @@ def output_names() -> list[str]:
 
 #: every output column of a sample record
 OUTPUTS = tuple(output_names())
+
+#: the target whose offset, on a task that leaves it unset, is from the load model's own value
+DISTANCE = "task.posture.load_distance_mm"
 
 
 @dataclass(frozen=True)
@@ -137,11 +142,15 @@ def apply_values(base: Base, inputs: Any, values: Mapping[str, float]) -> tuple[
     result is an InputError naming the target (the model's own bounds).
     """
     config, task, lp = base.config, base.task, base.load_params
+    derived: list[float] = []
     for inp in inputs:
         x = float(values[inp.name])
         for key in inp.targets:
             root, *path = key.split(".")
-            if root == "task":
+            if key == DISTANCE and inp.mode == "offset" and any(
+                    p.load_distance_mm is None for p in task.postures):
+                derived.append(x)
+            elif root == "task":
                 task = _task_values(task, key, inp.mode, x, inp.exponent)
             elif root == "config":
                 value = _combine(inp.mode, _get(base.config, path, key), x, inp.exponent, key)
@@ -157,7 +166,26 @@ def apply_values(base: Base, inputs: Any, values: Mapping[str, float]) -> tuple[
                   - base.config.anatomy.disc(lv).wedge_angle_deg())
         alignment = dataclasses.replace(alignment, **{name: getattr(alignment, name) + change})
     lp = dataclasses.replace(lp, alignment=alignment)
+    if derived:
+        task = _offset_derived_distance(task, lp, sum(derived))
     return config, task, lp
+
+
+def _offset_derived_distance(task: Any, lp: Any, offset: float) -> Any:
+    """``task`` with ``offset`` on each posture's load distance, an unset one the load model's.
+
+    A task that leaves the load distance to the posture (the stoop's bag under the shoulders,
+    the bag on the back) has no number to offset; its base is the distance the load model
+    derives for this sample's worker and posture (after every other input is applied), so the
+    nominal worker keeps the loads of ``spinefem lifting``.
+    """
+    from spinefem.occupational.loadmodel import loads_for_posture
+
+    postures = tuple(dataclasses.replace(p, load_distance_mm=offset + (
+        p.load_distance_mm if p.load_distance_mm is not None
+        else loads_for_posture(task.worker, task.load, p, lp).load_distance_mm))
+        for p in task.postures)
+    return dataclasses.replace(task, postures=postures)
 
 
 def sample_model(base: Base, inputs: Any, values: Mapping[str, float]) -> tuple[Any, Any, Any]:

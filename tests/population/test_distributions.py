@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -150,6 +151,33 @@ def test_values_go_to_their_targets():
     assert lp.alignment.wedge_L4L5_deg == pytest.approx(
         base.load_params.alignment.wedge_L4L5_deg + change)
     assert abs(change) > 0.1
+
+
+@pytest.mark.parametrize("canonical", ["stoop_50kg", "carry_back_50kg"])
+def test_load_distance_offset_of_a_task_that_leaves_it_to_the_posture(canonical):
+    """The stoop and the carries derive the distance: the offset is from the derived one."""
+    from spinefem.config import load_config
+    from spinefem.occupational.loadmodel import loads_for_posture
+    from spinefem.occupational.task import Task
+    from spinefem.population.chain import Base, apply_values
+
+    d = load_distributions()
+    base = Base(Task.canonical(canonical), load_config())
+    assert base.task.posture.load_distance_mm is None
+    values = {name: float(d[name].ppf(np.array([0.5]))[0]) for name in d.names}
+    values.update(stature=1850.0, trunk_inclination=-6.0, load_distance=0.0)
+    _cfg, nominal, lp = apply_values(base, d.inputs, values)
+    # the distance the load model derives for this worker in this posture, posture unset
+    unset = loads_for_posture(nominal.worker, nominal.load,
+                              dataclasses.replace(nominal.posture, load_distance_mm=None), lp)
+    assert nominal.posture.load_distance_mm == pytest.approx(unset.load_distance_mm)
+    assert nominal.posture.trunk_flexion_deg == pytest.approx(
+        base.task.posture.trunk_flexion_deg - 6.0)
+    values["load_distance"] = 35.0
+    _cfg, moved, lp = apply_values(base, d.inputs, values)
+    assert moved.posture.load_distance_mm == pytest.approx(unset.load_distance_mm + 35.0)
+    assert loads_for_posture(moved.worker, moved.load, moved.posture, lp).load_distance_mm == \
+        pytest.approx(unset.load_distance_mm + 35.0)
 
 
 def test_a_target_the_model_does_not_have_is_an_input_error():
