@@ -8,7 +8,8 @@ points (or a Latin hypercube), and runs each sample's whole chain: anatomy, mesh
 task loads, FE, the robust (95 % volume quantile) disc measures (spinefem lifting, per
 sample).
 
-Writes DIR/samples.csv (every sample's inputs, status and outputs), DIR/summary.json
+Writes DIR/samples.csv (every sample's inputs, status and outputs), DIR/summary.csv and
+DIR/exceedance.csv (the summary tables of the distributions and the limits), DIR/summary.json
 (distributions per level, the exceedance probability of every tissue limit and NIOSH limit
 with its 95 % interval, the surrogate's cross-validated error, first-order and total Sobol
 indices, provenance), DIR/histograms.png, DIR/exceedance.png, DIR/sobol.png and
