@@ -71,26 +71,34 @@ def plot_histograms(records: Sequence[Mapping[str, Any]], path: Any, limits: Seq
 
 def plot_exceedance(records: Sequence[Mapping[str, Any]], path: Any, limits: Sequence[Any]
                     ) -> None:
-    """P(X > x) of each judged quantity (model), with the limit and its exceedance."""
+    """P(X > x) of each judged quantity (model), each limit with P and its 95 % interval."""
+    from spinefem.population.statistics import exceedance
+
     plt = _plt()
     shown = [lim for lim in limits if not lim.name.startswith("niosh_maximum")]
     cols = sorted({lim.column for lim in shown}, key=lambda c: [x.column for x in shown].index(c))
-    fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(cols), figsize=(5.0 * len(cols), 4.2), squeeze=False)
     for ax, col in zip(axes[0], cols, strict=True):
         data = np.sort(_column(records, col))
         if data.size:
             p = 1.0 - np.arange(1, data.size + 1) / data.size
             ax.step(data, p, where="post", label="model (empirical)")
         for lim in (x for x in limits if x.column == col):
-            frac = float(np.mean(data > lim.value)) if data.size else math.nan
-            ax.axvline(lim.value, ls="--", color="tab:red" if "maximum" not in lim.name
-                       else "darkred", label=f"{lim.name}: P = {frac:.2f} ({_short(lim.source)})")
+            color = "tab:red" if "maximum" not in lim.name else "darkred"
+            e = exceedance(data, lim.value)
+            ax.axvline(lim.value, ls="--", color=color,
+                       label=f"{lim.name}: {lim.value:g} {lim.unit} ({_short(lim.source)})")
+            if data.size:  # P at the limit with its Clopper-Pearson 95 % interval
+                ax.errorbar([lim.value], [e["p"]], yerr=[[e["p"] - e["ci_low"]],
+                                                         [e["ci_high"] - e["p"]]],
+                            fmt="o", color=color, capsize=3,
+                            label=f"P = {e['p']:.2f} [{e['ci_low']:.2f}, {e['ci_high']:.2f}]")
         ax.set_xlabel(col)
         ax.set_ylabel("P(value > x)")
-        ax.set_ylim(0, 1.02)
-        ax.legend(fontsize=6)
+        ax.set_ylim(0, 1.05)
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(0.0, -0.16))
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
