@@ -85,7 +85,7 @@ def plot_exceedance(records: Sequence[Mapping[str, Any]], path: Any, limits: Seq
             ax.step(data, p, where="post", label="model (empirical)")
         for lim in (x for x in limits if x.column == col):
             color = "tab:red" if "maximum" not in lim.name else "darkred"
-            e = exceedance(data, lim.value)
+            e = exceedance(data.tolist(), lim.value)
             ax.axvline(lim.value, ls="--", color=color,
                        label=f"{lim.name}: {lim.value:g} {lim.unit} ({_short(lim.source)})")
             if data.size:  # P at the limit with its Clopper-Pearson 95 % interval
