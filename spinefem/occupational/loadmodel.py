@@ -23,9 +23,10 @@ Masses above each level (Winter 2009 Table 4.1, after Dempster 1955)::
                   (modelling choice: Dempster's abdomen, T12-L1 to L4-L5, spans four lumbar
                   motion segments; one more segment of the same mass is taken for L5)
 
-Hold points: both_hands_front: hands at a horizontal distance d in front of L5-S1 along the trunk's
-facing direction, d = max(x_sh, H_min) unless given (arms hang vertically in a bent posture;
-H_min = 250 mm, the closest a load can be held, Waters et al. 1993); shoulder: over the shoulder;
+Hold points: both_hands_front: hands at a horizontal distance d in front of L5-S1 along the
+worker's facing direction (the heading turned by the twist), d = max(x_sh, H_min) unless given
+(arms hang vertically in a bent posture; H_min = 250 mm, the closest a load can be held, Waters
+et al. 1993); shoulder: over the shoulder;
 back: R_T (-b, 0, s_45 + f_b L_sp) with b = 200 mm and f_b = 0.75 (modelling choices: a bag high
 against the back); one_hand_side: under the shoulder of that side. Every parameter, its value and
 its source: docs/loadmodel.md.
@@ -378,9 +379,10 @@ def _masses(worker: Worker, load: Load, posture: Posture,
     half_w = 0.5 * a.shoulder_width * h
     sh_c = up(s_sh)
     sh_left, sh_right = up(s_sh, y=half_w), up(s_sh, y=-half_w)
-    facing = rt @ np.array([1.0, 0.0, 0.0])
-    facing[2] = 0.0
-    facing /= np.linalg.norm(facing)  # horizontal direction the trunk faces
+    # the horizontal direction the worker faces: the heading turned by the twist alone (the
+    # trunk's own forward axis tips below the horizontal past 90 deg of flexion, and with a
+    # lean its horizontal part swings sideways as the flexion nears 90 deg)
+    facing = rotation(0.0, 0.0, posture.twist_deg) @ np.array([1.0, 0.0, 0.0])
     side_sh = sh_right if load.side == "right" else sh_left
 
     if load.hold == "both_hands_front":

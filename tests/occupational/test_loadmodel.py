@@ -130,6 +130,23 @@ def test_more_flexion_raises_compression():
         assert np.all(np.diff(c) > 0), (level, c)
 
 
+def test_the_load_stays_in_front_through_a_deep_stoop_and_a_lean():
+    """The facing direction is the worker's heading: past 90 deg of trunk flexion the load
+    stays in front (no jump in the loads), and a small lean does not turn the distance at which
+    the load is held in front into a sideways one."""
+    load = Load(mass_kg=20.0)
+    out = [loads_for_posture(WORKER, load, Posture(kind="stoop", trunk_flexion_deg=t))
+           for t in (86.0, 88.0, 90.0, 92.0, 94.0)]
+    c = [r["L5-S1"].compression_N for r in out]
+    assert max(c) / min(c) < 1.05, c
+    assert max(r.load_distance_mm for r in out) < 1.05 * min(r.load_distance_mm for r in out)
+    straight = loads_for_posture(WORKER, load, Posture(kind="stoop", trunk_flexion_deg=85.0))
+    for lean in (-5.0, 5.0):
+        leaning = loads_for_posture(WORKER, load, Posture(kind="stoop", trunk_flexion_deg=85.0,
+                                                          lateral_lean_deg=lean))
+        assert leaning.load_distance_mm == pytest.approx(straight.load_distance_mm, rel=1e-9)
+
+
 def test_squat_close_loads_l5s1_less_than_stoop_far():
     stoop, squat = (loads_for_task(Task.canonical(n))[0] for n in ("stoop_50kg", "squat_50kg"))
     assert squat.load_distance_mm < stoop.load_distance_mm
