@@ -6,9 +6,7 @@ The load model's disc wedge angles follow the sampled anatomy: each level's wedg
 load model's plus the change of the FE disc's wedge (``DiscAnatomy.wedge_angle_deg``) from the
 base anatomy, so the nominal worker gives the loads of ``spinefem lifting``. An offset on the
 load distance of a task that leaves it to the posture (the stoop, the carries) is an offset
-from the distance the load model derives for the sampled worker and posture. A sampled trunk
-flexion of 90 deg or more is refused (the sample is ``invalid``): the load model's facing
-direction reverses there and would put the load behind the worker.
+from the distance the load model derives for the sampled worker and posture.
 
 :func:`run_sample` is the whole chain on a communicator: a :class:`LiftingModel` of the sample's
 configuration (its own mesh, its own swelling pre-step), every posture of the task ramped from
@@ -68,10 +66,6 @@ OUTPUTS = tuple(output_names())
 
 #: the target whose offset, on a task that leaves it unset, is from the load model's own value
 DISTANCE = "task.posture.load_distance_mm"
-
-#: trunk flexion (deg) from which a sample is refused: the load model's facing direction, the
-#: horizontal part of the trunk's forward axis, reverses there (cos of the flexion <= 0)
-MAX_FLEXION_DEG = 90.0
 
 
 @dataclass(frozen=True)
@@ -174,12 +168,6 @@ def apply_values(base: Base, inputs: Any, values: Mapping[str, float]) -> tuple[
     lp = dataclasses.replace(lp, alignment=alignment)
     if derived:
         task = _offset_derived_distance(task, lp, sum(derived))
-    for p in task.postures:
-        if p.trunk_flexion_deg >= MAX_FLEXION_DEG:
-            raise InputError(f"trunk flexion {p.trunk_flexion_deg:.4g} deg: the load model "
-                             "places the load by the horizontal direction the trunk faces, "
-                             f"which turns over at {MAX_FLEXION_DEG:g} deg; narrow the trunk "
-                             "inclination's distribution or lower the task's flexion")
     return config, task, lp
 
 

@@ -180,25 +180,6 @@ def test_load_distance_offset_of_a_task_that_leaves_it_to_the_posture(canonical)
         pytest.approx(unset.load_distance_mm + 35.0)
 
 
-def test_a_trunk_flexion_past_the_load_model_range_is_refused():
-    """Past 90 deg the load model's facing reverses: such a sample is refused, not solved."""
-    from spinefem.config import load_config
-    from spinefem.occupational.loadmodel import loads_for_posture
-    from spinefem.occupational.task import Task
-    from spinefem.population.chain import Base, apply_values
-
-    d = load_distributions()
-    base = Base(Task.stoop_50kg(), load_config())
-    values = {name: float(d[name].ppf(np.array([0.5]))[0]) for name in d.names}
-    values["trunk_inclination"] = 4.0  # 89 deg: the load in front, the extensors loaded
-    _cfg, task, lp = apply_values(base, d.inputs, values)
-    near = loads_for_posture(task.worker, task.load, task.posture, lp).levels["L5-S1"]
-    assert near.muscle_force_N["extensor"] > 5000.0
-    values["trunk_inclination"] = 7.0
-    with pytest.raises(InputError, match=r"trunk flexion 92 deg.*turns over at 90 deg"):
-        apply_values(base, d.inputs, values)
-
-
 def test_a_target_the_model_does_not_have_is_an_input_error():
     from spinefem.config import load_config
     from spinefem.occupational.task import Task
