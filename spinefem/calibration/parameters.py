@@ -9,10 +9,11 @@ Each stage of :data:`spinefem.names.STAGES` varies only the structure it adds:
 - ``disc``: the swelling ``swelling.dT``;
 - ``ALL``, ``PLL``, ``CL``, ``LF``, ``ISL``, ``intact`` (SSL): ``ligaments.scale_<NAME>``, a force
   factor on the ligament's measured curve bounded so that the curve stays within its Pintar
-  1992 corridor (:func:`spinefem.mechanics.ligaments.laws.corridor_scale_bounds`); the LF, ISL
-  and SSL stages also fit the ligament's in situ slack ``ligaments.slack_<NAME>`` (mm; ISL and
-  SSL 0 to the first measured elongation of the curve, 20 % of failure; the LF's pre-tension,
-  a negative slack, down to minus that elongation: :data:`SLACK_LIGAMENTS`);
+  1992 corridor (:func:`spinefem.mechanics.ligaments.laws.corridor_scale_bounds`); the ALL,
+  PLL, LF, ISL and SSL stages also fit the ligament's in situ slack ``ligaments.slack_<NAME>``
+  (mm; ISL and SSL 0 to the first measured elongation of the curve, 20 % of failure; the
+  pre-tension of the ALL, PLL and LF, a negative slack, down to minus that elongation:
+  :data:`SLACK_LIGAMENTS`);
 - ``L5-S1`` (after ``intact``, the intact L5-S1 level): the five L5-S1 facet springs
   ``facets.l5_s1.<label>`` (and with ``facet_gaps`` their gaps), as the seed paper did;
 - ``facets``: the intertransverse ligament's ``ligaments.scale_ITL`` (it goes with the vertebral
@@ -51,8 +52,12 @@ LIGAMENT_OF_STAGE = {"ALL": "ALL", "PLL": "PLL", "facets": "ITL", "CL": "CL", "L
 #: bounds in units of Pintar's first measured elongation (20 % of failure), below which the
 #: curve is not measured: the interspinous and supraspinous ligaments may be lax in the neutral
 #: posture (slack 0 to 1), the ligamentum flavum pre-tensioned (-1 to 0; Nachemson & Evans 1968,
-#: J Biomech 1:211, found it under tension in the neutral posture).
-SLACK_LIGAMENTS = {"LF": (-1.0, 0.0), "ISL": (0.0, 1.0), "SSL": (0.0, 1.0)}
+#: J Biomech 1:211, found it under tension in the neutral posture), and so the longitudinal
+#: ligaments (-1 to 0): Heuer et al. 2007's specimens moved their neutral 0.75 deg towards
+#: extension when the ALL was cut (an anterior tension, a flexion moment) and 0.21 deg towards
+#: flexion when the PLL was cut (a posterior tension, an extension moment).
+SLACK_LIGAMENTS = {"ALL": (-1.0, 0.0), "PLL": (-1.0, 0.0), "LF": (-1.0, 0.0),
+                   "ISL": (0.0, 1.0), "SSL": (0.0, 1.0)}
 
 
 @dataclass(frozen=True)

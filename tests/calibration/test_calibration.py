@@ -94,7 +94,8 @@ def test_each_stage_varies_only_its_structure():
     assert names["ISL"] == ["ligaments.scale_ISL", "ligaments.slack_ISL"]
     assert names["LF"] == ["ligaments.scale_LF", "ligaments.slack_LF"]
     assert names["CL"] == ["ligaments.scale_CL"]
-    assert names["ALL"] == ["ligaments.scale_ALL"]
+    assert names["ALL"] == ["ligaments.scale_ALL", "ligaments.slack_ALL"]
+    assert names["PLL"] == ["ligaments.scale_PLL", "ligaments.slack_PLL"]
     # the L5-S1 facet springs are free only at the L5-S1 stage, and alone
     assert not any("l5_s1" in n for ns in names.values() for n in ns)
     assert [p.name for p in cal.stage_parameters("L5-S1")] == [
@@ -108,8 +109,11 @@ def test_slack_is_bounded_by_the_first_measured_elongation():
         (p,) = [p for p in cal.stage_parameters(stage) if p.name == f"ligaments.slack_{name}"]
         assert (p.lo, p.hi, p.log) == (0.0, pintar_corridors()[name].elongation_mm[0], False)
     # the ligamentum flavum: a pre-tension, down to minus its first measured elongation
-    (p,) = [p for p in cal.stage_parameters("LF") if p.name == "ligaments.slack_LF"]
-    assert (p.lo, p.hi) == (-pintar_corridors()["LF"].elongation_mm[0], 0.0)
+    # the ligamentum flavum and the longitudinal ligaments: a pre-tension, down to minus the
+    # first measured elongation
+    for stage in ("LF", "ALL", "PLL"):
+        (p,) = [p for p in cal.stage_parameters(stage) if p.name == f"ligaments.slack_{stage}"]
+        assert (p.lo, p.hi, p.log) == (-pintar_corridors()[stage].elongation_mm[0], 0.0, False)
 
 
 def test_ligament_scales_keep_the_curves_in_their_corridors():

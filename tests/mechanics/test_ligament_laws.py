@@ -288,6 +288,32 @@ def test_slack_shifts_the_tabulated_curve_and_keeps_its_shape():
     assert tense.force(np.array([L_REF]), L_REF)[0][0] > 0.0
 
 
+@pytest.mark.parametrize("name", ["ALL", "PLL"])
+def test_longitudinal_ligament_pre_tension_shifts_the_curve(name):
+    """slack_ALL, slack_PLL < 0: the measured curve starts before the geometric length."""
+    base = LigamentOptions(dataset="pintar1992_curves")
+    taut = base.law(name, "L4-L5")
+    tense = LigamentOptions(dataset="pintar1992_curves", **{f"slack_{name}": -0.6}).law(
+        name, "L4-L5")
+    d = np.linspace(0.0, 12.0, 49)
+    np.testing.assert_allclose(tense.force(L_REF - 0.6 + d, L_REF)[0],
+                               taut.force(L_REF + d, L_REF)[0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(tense.slack_length(L_REF), L_REF - 0.6)
+    assert tense.force(np.array([L_REF]), L_REF)[0][0] > 0.0  # in tension at L
+    # the default 0 leaves the law exactly as it was, and the other ligaments untouched
+    assert LigamentOptions(dataset="pintar1992_curves", **{f"slack_{name}": 0.0}).law(
+        name, "L4-L5") == laws_module.load_pintar_curves()[name]
+    other = "PLL" if name == "ALL" else "ALL"
+    assert (LigamentOptions(dataset="pintar1992_curves", **{f"slack_{name}": -0.6}).law(
+        other, "L4-L5") == base.law(other, "L4-L5"))
+    # only the tabulated curves take a slack: the other data sets refuse it, by name
+    for dataset in ("remus2021", "bilinear", "pintar1992"):
+        with pytest.raises(InputError, match=f"slack_{name}"):
+            LigamentOptions(dataset=dataset, **{f"slack_{name}": -0.6}).law(name, "L4-L5")
+    with pytest.raises(InputError, match=f"slack_{name}"):
+        config.build(LigamentOptions, {f"slack_{name}": "taut"})
+
+
 def test_ligament_options_select_dataset_and_scale():
     opts = LigamentOptions()
     assert opts.dataset == "pintar1992_curves"

@@ -73,6 +73,28 @@ def test_curves_scaled_onto_the_corridor_bounds_are_inside():
         assert rows and all(r.inside for r in rows)
 
 
+def test_pre_tensioned_curves_measured_from_their_slack_length_are_inside():
+    """The ALL, PLL and LF pre-tensions at their bound, factors at either end: in the corridor."""
+    from spinefem.calibration import config_set, stage_parameters
+    from spinefem.measures.ligaments import _corridor_points
+
+    base = _pintar_config()
+    for end in (0, 1):
+        values = {}
+        for stage in ("ALL", "PLL", "LF"):
+            scale, slack = stage_parameters(stage)
+            values[scale.name] = (scale.lo, scale.hi)[end]
+            values[slack.name] = slack.lo
+        cfg = config_set(base, values)
+        curves = ligament_curves(cfg, elongation_mm=_corridor_points())
+        for c in curves:
+            if c["ligament"] in ("ALL", "PLL", "LF"):  # the slack length is before L
+                assert np.all(np.asarray(c["slack_length_mm"])
+                              < np.asarray(c["reference_length_mm"]))
+        rows = corridor_rows(curves)
+        assert rows and all(r.inside for r in rows)
+
+
 def test_the_shipped_calibration_keeps_every_curve_in_its_corridor():
     """The defaults: the measured curves, each from its slack length inside its corridor."""
     from spinefem.measures.ligaments import _corridor_points

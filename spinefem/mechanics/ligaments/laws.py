@@ -496,6 +496,18 @@ class LigamentOptions:
         "neutral posture (Nachemson & Evans 1968, J Biomech 1:211); bounded by minus the first "
         "measured elongation, 20 % of failure (spinefem.calibration.parameters)",
         (-math.inf, math.inf), doc=_SLACK_DOC + "; negative: a pre-tension")
+    slack_ALL: float = param(
+        0.0, "mm", "calibration parameter: Heuer et al. 2007's specimens moved their neutral "
+        "towards extension when the ALL was cut, so it was under tension in the neutral posture "
+        "(a flexion moment); bounded by minus the first measured elongation, 20 % of failure "
+        "(spinefem.calibration.parameters)",
+        (-math.inf, math.inf), doc=_SLACK_DOC + "; negative: a pre-tension")
+    slack_PLL: float = param(
+        0.0, "mm", "calibration parameter: Heuer et al. 2007's specimens moved their neutral "
+        "towards flexion when the PLL was cut, so it was under tension in the neutral posture "
+        "(an extension moment); bounded by minus the first measured elongation, 20 % of "
+        "failure (spinefem.calibration.parameters)",
+        (-math.inf, math.inf), doc=_SLACK_DOC + "; negative: a pre-tension")
     slack_ISL: float = param(0.0, "mm", _SLACK, (0.0, math.inf), doc=_SLACK_DOC)
     slack_SSL: float = param(0.0, "mm", _SLACK, (0.0, math.inf), doc=_SLACK_DOC)
 
