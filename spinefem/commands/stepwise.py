@@ -11,7 +11,8 @@ Writes DIR/rom.csv (level,direction,stage,moment_Nm,rotation_deg,coupled_*,idp_M
 stages), DIR/summary.json (ROM at the peak moment by stage, level and direction, neutral zones,
 the stage-order check, model against experiment, the step-wise acceptance: Heuer ROM at 2.5-10
 N*m within max(0.5 deg, 25 %) for >= 90 % of the points, the intact range, ROM never lower
-after removing a structure, flexion pressure within 30 % or 0.05 MPa; provenance),
+after removing a structure, flexion pressure within 30 % or 0.05 MPa; each stage's neutral
+flexion after the swelling and its lordosis change from intact beside Heuer's; provenance),
 DIR/stepwise_DIRECTION.png (one curve per stage with the Heuer medians, from each stage's own
 neutral position, and the points of --experiments), DIR/stepwise_rom.png (ROM at the peak per
 stage against the medians and the intact range), DIR/stepwise_idp.png (nucleus pressure under

@@ -11,7 +11,8 @@ the curves:
   stages;
 - ``DIR/summary.json``: ROM at the peak moment by stage, level and direction, neutral zones, the
   stage-order check (adding a structure must not increase the ROM), model against experiment at
-  every experimental moment, the step-wise acceptance when ``acceptance`` is given (``spinefem
+  every experimental moment, each stage's neutral flexion and lordosis change beside Heuer's
+  (:func:`neutral_shift`), the step-wise acceptance when ``acceptance`` is given (``spinefem
   stepwise`` gives :func:`spinefem.validation.stepwise.evaluate_stepwise`), provenance;
 - ``DIR/stepwise_DIRECTION.png``: one figure per direction, one curve per stage, with the Heuer
   et al. 2007 medians (from each stage's own neutral position) and the user's points;
@@ -46,12 +47,38 @@ from spinefem.study.base import Run, Study
 log = logging.getLogger(__name__)
 
 __all__ = ["HEUER_DIRECTIONS", "ORDER_RTOL", "StepwiseStudy", "compare_with_experiments",
-           "heuer_points", "plot_stepwise", "stage_order_check"]
+           "heuer_points", "neutral_shift", "plot_stepwise", "stage_order_check"]
 
 #: The directions Heuer et al. 2007 tabulate (the study's default).
 HEUER_DIRECTIONS = ("flexion", "extension", "lateral_bending_right", "axial_rotation_left")
 #: Relative slack (of the larger ROM) allowed by the stage-order check, for solver tolerances.
 ORDER_RTOL = 1e-3
+
+
+def neutral_shift(studies: dict[str, Any]) -> dict[str, Any]:
+    """Each stage's neutral flexion and its lordosis change against Heuer et al. 2007.
+
+    ``neutral_flexion_deg``: stage -> level -> the flexion component (deg, + towards flexion)
+    of the swollen neutral position (section 7.1 of docs/theory.md) from the reference
+    geometry; ``lordosis_change_deg``: the same less the intact stage's (when it ran), the
+    model's prediction of Heuer's lordosis change (``lordosis_change_heuer_deg``, L4-L5).
+    """
+    from spinefem.io.reference import heuer_rom
+
+    neutral: dict[str, dict[str, float]] = {}
+    for stage, study in studies.items():
+        case = next((c for c in study.cases.values() if c.swelling), None)
+        if case is not None:  # flexion is about the level frame's y axis
+            neutral[stage] = {lv: float(r[1]) for lv, r in
+                              case.swelling.get("level_rotation_deg", {}).items()}
+    out: dict[str, Any] = {"neutral_flexion_deg": neutral}
+    if "intact" in neutral:
+        out["lordosis_change_deg"] = {
+            s: {lv: v - neutral["intact"][lv] for lv, v in n.items()}
+            for s, n in neutral.items()}
+        out["lordosis_change_heuer_deg"] = {p.stage: p.lordosis_change_deg
+                                            for p in heuer_rom() if p.stage in neutral}
+    return out
 
 
 def heuer_points(stage: str) -> list[RomPoint]:
@@ -227,6 +254,7 @@ class StepwiseStudy(Study):
                              for s, st in self.studies.items()},
             "unloaded_idp_MPa": {s: st.summary.get("swelling", {}).get("idp_MPa")
                                  for s, st in self.studies.items()},
+            **neutral_shift(self.studies),
             "wall_time_s": round(wall, 2),
             **provenance(self.config, mesh={"dofs": {s: st.summary.get("dofs")
                                                      for s, st in self.studies.items()},

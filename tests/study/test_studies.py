@@ -117,6 +117,16 @@ def test_stepwise_files_and_columns(stepwise_dir):
         assert (sub / "rom.png").exists()
         np.testing.assert_allclose(summary["rom_deg"][stage]["L4-L5"]["flexion"],
                                    rom["rom_deg"]["L4-L5"]["flexion"])
+    # each stage's swollen neutral: none without a nucleus; the ligaments' pre-tension
+    # posterior to the disc (the LF's, in the defaults) turns the intact neutral towards
+    # extension, so the stage without it lies towards flexion of the intact one
+    neutral, change = summary["neutral_flexion_deg"], summary["lordosis_change_deg"]
+    assert set(neutral) == set(change) == set(STAGES)
+    assert abs(neutral["annulus_only"]["L4-L5"]) < 1e-9
+    assert change["intact"]["L4-L5"] == 0.0
+    assert change["facets"]["L4-L5"] > 0.1
+    assert summary["lordosis_change_heuer_deg"] == {"annulus_only": 1.15, "facets": 0.66,
+                                                    "intact": 0.0}
 
 
 def test_curves_are_monotone_and_hit_the_record_moments(curves):
