@@ -89,6 +89,7 @@ __all__ = [
     "PostureResult",
     "TissueLimits",
     "applied_loads",
+    "ligament_state",
     "load_model_summary",
 ]
 
@@ -192,6 +193,25 @@ def _geometry(seg: Any) -> dict[str, Any]:
     return {"centre": centres,
             "R": {lv: np.asarray(seg.level_rotation[lv], float) for lv in seg.levels},
             "body": {n: b.reference_point.copy() for n, b in seg.bodies.items()}}
+
+
+def ligament_state(ligament: Any, q: Any) -> dict[str, float]:
+    """A ligament's state (:meth:`Ligament.state`) and that of its most stretched fibre.
+
+    Beside the fibre means and the total force: ``elongation_max_mm``, the largest fibre
+    elongation l_i - l0_i (mm), and ``force_max_fibre_N``, the law's force at that fibre's
+    length, F(l_max) (N): the whole ligament's force were every fibre stretched as much. A
+    failure force measured on the whole ligament is compared with the latter, so that one
+    side of a ligament (a capsule in lateral bending) is not averaged with the other.
+    """
+    state = ligament.state(q)
+    length, lref = ligament.lengths(q), ligament.reference_length
+    elongation = length - ligament.law.slack_length(lref)
+    i = int(np.argmax(elongation))
+    force, _ = ligament.law.force(length[i:i + 1], lref[i:i + 1])
+    state["elongation_max_mm"] = float(elongation[i])
+    state["force_max_fibre_N"] = float(force[0])
+    return state
 
 
 def applied_loads(posture: PostureLoads, geometry: dict[str, Any],
@@ -382,7 +402,8 @@ class LiftingModel:
         return {"idp_MPa": seg.nucleus_pressure(),
                 "sectors": self._probe.measure(),
                 "surface_strain_pct": self._surface.strain_pct(self._surface_ref),
-                "ligaments": {f"{e.level} {e.name}": e.state(q) for e in seg.ligaments},
+                "ligaments": {f"{e.level} {e.name}": ligament_state(e, q)
+                              for e in seg.ligaments},
                 "facets": {f"{j.level} {k}": v for j in seg.facet_joints
                            for k, v in j.state(q).items()},
                 "level_rotation_deg": {lv: seg.level_rotation_deg(lv).tolist()

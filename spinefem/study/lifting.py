@@ -262,6 +262,7 @@ class LiftingStudy(Study):
                           "annulus_surface_strain_pct": res.surface_strain_pct,
                           "ligaments_N": {
                               k: v["force_N"] for k, v in res.ligaments.items()},
+                          "ligaments": res.ligaments,
                           "facets_N": {k: v["force_N"] for k, v in res.facets.items()},
                           "level_rotation_deg": res.level_rotation_deg,
                           "applied": res.applied.to_dict(),
@@ -283,6 +284,7 @@ class LiftingStudy(Study):
             summary["idp_MPa"] = first["idp_MPa"]
             summary["sectors"] = first["sectors"]
             summary["annulus_surface_strain_pct"] = first.get("annulus_surface_strain_pct", {})
+            summary["ligaments"] = first.get("ligaments", {})
             summary["margins"] = first["margins"]
             summary["converged"] = all(p["converged"] for p in self._entries)
         limits = self.postures[0]["L5-S1"].limits
