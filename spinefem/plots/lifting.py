@@ -67,7 +67,12 @@ def plot_posture(task: Task, postures: Sequence[PostureLoads], path: Any) -> Non
 
 
 def plot_sectors(summary: Mapping[str, Any], path: Any, limits: TissueLimits) -> None:
-    """Bar charts by sector (first posture): peak fibre stretch and fibre stress per level."""
+    """Bar charts by sector (first posture): fibre strain, fibre stress and von Mises per level.
+
+    The bars are the sectors' 95 % volume quantiles (p95), the values the margins judge
+    (:func:`spinefem.occupational.lifting.margins`); the marks are the largest cell values,
+    shown and not judged. A summary without quantiles shows the largest values as bars.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,25 +81,35 @@ def plot_sectors(summary: Mapping[str, Any], path: Any, limits: TissueLimits) ->
     sectors = summary["sectors"]
     names = list(next(iter(sectors.values())))
     x = np.arange(len(names))
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    quantities = (("fibre_stretch", 100.0, 1.0), ("fibre_stress_MPa", 1.0, 0.0),
+                  ("von_mises_MPa", 1.0, 0.0))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.0))
+    w = 0.38
     for k, lv in enumerate(LEVELS):
-        w = 0.38
         vals = [sectors[lv][s] for s in names]
-        axes[0].bar(x + (k - 0.5) * w, [v["fibre_stretch"] - 1 for v in vals], w, label=lv)
-        axes[1].bar(x + (k - 0.5) * w, [v["fibre_stress_MPa"] for v in vals], w, label=lv)
-        axes[2].bar(x + (k - 0.5) * w, [v["von_mises_MPa"] for v in vals], w, label=lv)
-    axes[0].axhline(limits.fibre_failure_stretch - 1, color="r", ls="--",
+        for ax, (q, scale, zero) in zip(axes, quantities, strict=True):
+            peak = [scale * (v[q] - zero) for v in vals]
+            judged = [scale * (v.get(f"{q}_p95", v[q]) - zero) for v in vals]
+            bars = ax.bar(x + (k - 0.5) * w, judged, w, label=f"{lv} p95")
+            ax.plot(x + (k - 0.5) * w, peak, "v", color=bars.patches[0].get_facecolor(),
+                    mec="k", ms=6, label=f"{lv} largest cell (not judged)")
+    axes[0].axhline(100 * (limits.fibre_failure_stretch - 1), color="r", ls="--",
                     label="failure strain (screening)")
     axes[1].axhline(limits.lamella_strength_MPa, color="r", ls="--",
                     label="weakest lamella strength")
-    for ax, t in zip(axes, ("peak fibre strain (stretch - 1)", "peak fibre stress (MPa)",
-                            "peak von Mises (MPa)"), strict=True):
+    for ax, t in zip(axes, ("fibre strain (%): p95 judged, max marked",
+                            "fibre stress (MPa): p95 judged, max marked",
+                            "von Mises (MPa): p95, max marked"), strict=True):
         ax.set_xticks(x, names, rotation=30, fontsize=8)
         ax.set_title(t, fontsize=9)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6)
     idp = summary.get("idp_MPa", {})
+    m = summary.get("margins", {}).get("fibre_stretch")
+    judged_txt = "" if not m else (
+        f"; judged fibre strain (p95) {100 * (m['value'] - 1):.1f} % at {m['level']} "
+        f"{m['sector']}, {m['fraction_of_limit']:.0%} of the limit")
     fig.suptitle(f"{summary['task'].get('name', '')}: IDP " + ", ".join(
-        f"{k} {v:.2f} MPa" for k, v in idp.items())
+        f"{k} {v:.2f} MPa" for k, v in idp.items()) + judged_txt
         + ("" if summary.get("converged", True) else "  (NOT CONVERGED: partial load)"),
         fontsize=10)
     fig.tight_layout()

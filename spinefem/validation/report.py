@@ -221,7 +221,8 @@ def _result_section(r: Result, figures: Path, experiments: Sequence[Any]) -> lis
     md = [f"From `{r.path}`" + (f" ({desc})" if desc else "") +
           f"; created {prov.get('created', '?')}, {prov.get('ranks', '?')} rank(s).", ""]
     figs = _rom_figure(r, figures, experiments) if r.kind == "rom" else None
-    for fig in figs or _copy_figures(r, figures):
+    drawn = _lifting_figures(r, figures) if r.kind == "lifting" else None
+    for fig in figs or drawn or _copy_figures(r, figures):
         md += [f"![{fig.stem}](figures/{fig.name})", ""]
     sources = s.get("experiment_sources")
     if figs:
@@ -257,9 +258,11 @@ SHIPPED_DATA = [
 
 LIFTING_NOTE = (
     "C, S, M: compression, shear and net moment of the link-segment load model at "
-    "each level; IDP and the peaks from the FE segment at the end of its ramp (a ramp "
-    "stopped early says so in the last column). Limits: NIOSH 1981 action limit 3400 N "
-    "and maximum permissible 6400 N; the tissue limits are screening values with "
+    "each level; IDP and the fibre values from the FE segment at the end of its ramp (a ramp "
+    "stopped early says so in the last column). The fibre strain and stress are judged on "
+    "the sectors' 95 % volume quantiles (p95); the largest cell value (max) is shown beside "
+    "it, not judged (spinefem/occupational/lifting.py says why). Limits: NIOSH 1981 action "
+    "limit 3400 N and maximum permissible 6400 N; the tissue limits are screening values with "
     "their sources in spinefem/occupational/lifting.py (TissueLimits).")
 
 
@@ -316,8 +319,23 @@ def write_report(out: Path, content: ReportContent, config: Any = None) -> str:
     return text
 
 
+def _largest(sectors: dict[str, dict[str, float]], key: str, scale: float = 1.0,
+             zero: float = 0.0) -> str:
+    """``value (sector)`` of the largest ``key`` over a level's sectors ("-" if absent)."""
+    have = {k: v[key] for k, v in sectors.items() if v.get(key) is not None}
+    if not have:
+        return "-"
+    where = max(have, key=lambda k: have[k])
+    return f"{scale * (have[where] - zero):.3g} ({where})"
+
+
 def lifting_table(results: Sequence[Result]) -> str:
-    """Markdown table of lifting results (``spinefem lifting`` summaries), one row per level."""
+    """Markdown table of lifting results (``spinefem lifting`` summaries), one row per level.
+
+    The fibre strain (%) and fibre stress (MPa) of each level: the largest 95 % volume
+    quantile over the sectors (p95, the value the margins judge) and the largest cell value
+    (max, shown, not judged); the last columns give the task's judged margins.
+    """
     rows = []
     for r in results:
         s = r.summary
@@ -332,20 +350,56 @@ def lifting_table(results: Sequence[Result]) -> str:
         else:
             fe = "stopped at load fraction " + ", ".join(
                 f"{p.get('load_factor', float('nan')):.2f}" for p in s.get("postures", []))
+        judged = _judged(s.get("margins") or {})
         for level, loads in s["loads"].items():
             c = loads["compression_N"]
             niosh = ("above maximum permissible" if c > permissible else
                      "above action limit" if c > action else "below action limit")
             idp = (s.get("idp_MPa") or {}).get(level)
-            by_sector = {k: v.get("fibre_stretch") for k, v in sectors.get(level, {}).items()
-                         if v.get("fibre_stretch") is not None}
-            where = max(by_sector, key=lambda k: by_sector[k]) if by_sector else None
-            peak = f"{by_sector[where]:.3f} ({where})" if where else ""
+            secs = sectors.get(level, {})
             rows.append([s["task"].get("name", r.path.name), level, f"{c:.0f}",
                          f"{loads['shear_N']:.0f}", f"{loads['moment_Nm']:.1f}", niosh,
-                         _fmt(idp), peak, fe])
+                         _fmt(idp), _largest(secs, "fibre_stretch_p95", 100.0, 1.0),
+                         _largest(secs, "fibre_stretch", 100.0, 1.0),
+                         _largest(secs, "fibre_stress_MPa_p95"),
+                         _largest(secs, "fibre_stress_MPa"), judged, fe])
     return _md_table(["task", "level", "C (N)", "S (N)", "M (N m)", "NIOSH", "IDP (MPa)",
-                      "peak fibre stretch (sector)", "FE"], rows)
+                      "fibre strain p95 % (sector)", "fibre strain max %",
+                      "fibre stress p95 MPa (sector)", "fibre stress max MPa",
+                      "judged (p95, both levels): fraction of limit", "FE"], rows)
+
+
+def _judged(margins: dict[str, Any]) -> str:
+    """The task's judged fractions of the strain and stress limits (the p95 measure)."""
+    parts = []
+    for key, label in (("fibre_stretch", "strain"), ("fibre_stress_MPa", "stress")):
+        m = margins.get(key)
+        if m and m.get("measure") == "p95":
+            parts.append(f"{label} {m['fraction_of_limit']:.0%}"
+                         + (" (at or above)" if m["fraction_of_limit"] >= 1.0 else ""))
+    return ", ".join(parts) or "-"
+
+
+def _lifting_figures(result: Result, figures: Path) -> list[Path]:
+    """A lifting result's posture figure copied and its sector figure redrawn from summary.json.
+
+    Redrawn so that every run shows the judged 95 % quantiles beside the largest values,
+    whichever version of the figure its run wrote.
+    """
+    from spinefem.occupational.lifting import TissueLimits
+    from spinefem.plots.lifting import plot_sectors
+
+    s = result.summary
+    out = []
+    src = result.path / "posture.png"
+    if src.exists():
+        out.append(figures / f"lifting_{result.path.name}_posture.png")
+        shutil.copyfile(src, out[-1])
+    if s.get("fe") and s.get("sectors"):
+        tissue = (s.get("limits") or {}).get("tissue") or {}
+        out.append(figures / f"lifting_{result.path.name}_sectors.png")
+        plot_sectors(s, out[-1], TissueLimits(**tissue))
+    return out
 
 
 def _fmt(value: float | None) -> str:
