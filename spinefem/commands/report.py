@@ -9,8 +9,10 @@ compresses it (--stress-force-N) and plots the stress in a mid-height section of
 
 Table (L4-L5): intact ROM at 10 N*m vs Yamamoto et al. 1989 (+-20 %), disc alone at 2.5, 5, 7.5
 and 10 N*m vs Han et al. 2010 (+-30 %), nucleus pressure under 2000 N vs Adams et al. 1996
-(mean +- SD), unloaded pressure vs Wilke et al. 1999 (0.05-0.2 MPa). With --experiments CSV
-(e.g. L5-S1 curves, which spinefem does not ship), every point at 2.5 N*m or more is compared
+(mean +- SD), unloaded pressure vs Wilke et al. 1999 (0.05-0.2 MPa). The shipped step-wise
+data (Heuer et al. 2007) are judged in the step-wise section of a stepwise run; the shipped L5-S1
+data (Panjabi et al. 1994, Guan et al. 2007) are drawn in the ROM figures. With --experiments CSV
+(e.g. curves of another study), every point at 2.5 N*m or more is compared
 with the model curve of its stage and level (+-30 % for the disc alone, +-20 % otherwise; rows
 of another level than L4-L5 are marked predictions) and drawn in the ROM figures.
 
