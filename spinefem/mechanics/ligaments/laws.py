@@ -42,7 +42,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -469,6 +469,16 @@ _SLACK_DOC = ("elongation (mm) from the geometric length to where the tabulated 
               "the curve itself is unchanged (pintar1992_curves only)")
 
 
+def _pretension(why: str) -> Any:
+    """The field of an in situ slack that may be negative: a pre-tension.
+
+    ``why``: why the ligament is in tension in the neutral posture.
+    """
+    return param(0.0, "mm", f"calibration parameter: {why}; bounded by minus the first "
+                 "measured elongation, 20 % of failure (spinefem.calibration.parameters)",
+                 (-math.inf, math.inf), doc=_SLACK_DOC + "; negative: a pre-tension")
+
+
 @dataclass(frozen=True)
 class LigamentOptions:
     """Which data set gives the ligament laws, and a calibration force factor per ligament."""
@@ -491,23 +501,15 @@ class LigamentOptions:
         "within the facet motion)", (-2.0, 10.0),
         doc="slack of the CL fibres: l0 = L (1 + factor x reference_strain), L the geometric "
         "length")
-    slack_LF: float = param(
-        0.0, "mm", "calibration parameter: the ligamentum flavum is under tension in the "
-        "neutral posture (Nachemson & Evans 1968, J Biomech 1:211); bounded by minus the first "
-        "measured elongation, 20 % of failure (spinefem.calibration.parameters)",
-        (-math.inf, math.inf), doc=_SLACK_DOC + "; negative: a pre-tension")
-    slack_ALL: float = param(
-        0.0, "mm", "calibration parameter: Heuer et al. 2007's specimens moved their neutral "
-        "towards extension when the ALL was cut, so it was under tension in the neutral posture "
-        "(a flexion moment); bounded by minus the first measured elongation, 20 % of failure "
-        "(spinefem.calibration.parameters)",
-        (-math.inf, math.inf), doc=_SLACK_DOC + "; negative: a pre-tension")
-    slack_PLL: float = param(
-        0.0, "mm", "calibration parameter: Heuer et al. 2007's specimens moved their neutral "
-        "towards flexion when the PLL was cut, so it was under tension in the neutral posture "
-        "(an extension moment); bounded by minus the first measured elongation, 20 % of "
-        "failure (spinefem.calibration.parameters)",
-        (-math.inf, math.inf), doc=_SLACK_DOC + "; negative: a pre-tension")
+    slack_LF: float = _pretension(
+        "the ligamentum flavum is under tension in the neutral posture (Nachemson & Evans "
+        "1968, J Biomech 1:211)")
+    slack_ALL: float = _pretension(
+        "Heuer et al. 2007's specimens moved their neutral towards extension when the ALL was "
+        "cut, so it was under tension in the neutral posture (a flexion moment)")
+    slack_PLL: float = _pretension(
+        "Heuer et al. 2007's specimens moved their neutral towards flexion when the PLL was "
+        "cut, so it was under tension in the neutral posture (an extension moment)")
     slack_ISL: float = param(0.0, "mm", _SLACK, (0.0, math.inf), doc=_SLACK_DOC)
     slack_SSL: float = param(0.0, "mm", _SLACK, (0.0, math.inf), doc=_SLACK_DOC)
 
