@@ -1,18 +1,24 @@
 """Validation report: the studies' figures and a table of model against experiment, pass or fail.
 
 Reads the result directories given with --from (spinefem rom, stepwise, compression,
-disc-response and ligaments outputs, each recognised by its summary.json; a directory's
+disc-response, ligaments and lifting outputs, each recognised by its summary.json; a directory's
 immediate subdirectories are searched too) and, with --run, runs the missing studies the table
-needs into DIR/runs/ (intact and disc-alone L4-L5 ROM, 2000 N compression, ligament curves;
---run-stepwise adds the step-wise protocol). Then builds the intact segment, swells it,
-compresses it (--stress-force-N) and plots the stress in a mid-height section of each disc.
+needs into DIR/runs/ (intact L4-S1 ROM without and with a 100 N preload, disc-alone L4-L5 ROM,
+2000 N compression, ligament curves; --run-stepwise adds the step-wise protocol). Then builds
+the intact segment, swells it, compresses it (--stress-force-N) and plots the stress in a
+mid-height section of each disc.
 
-Table (L4-L5): intact ROM at 10 N*m vs Yamamoto et al. 1989 (+-20 %), disc alone at 2.5, 5, 7.5
-and 10 N*m vs Han et al. 2010 (+-30 %), nucleus pressure under 2000 N vs Adams et al. 1996
-(mean +- SD), unloaded pressure vs Wilke et al. 1999 (0.05-0.2 MPa). The shipped step-wise
-data (Heuer et al. 2007) are judged in the step-wise section of a stepwise run; the shipped L5-S1
-data (Panjabi et al. 1994, Guan et al. 2007) are drawn in the ROM figures. With --experiments CSV
-(e.g. curves of another study), every point at 2.5 N*m or more is compared
+Table, targets (what the calibration fits and must meet): the step-wise lines against Heuer et
+al. 2007 (ROM of every stage from its own neutral, >= 90 % of the points within max(0.5 deg,
+25 %); intact within the specimens' range; removing a structure never lowers the ROM) and Heuer
+et al. 2007b (pressure under flexion, 30 % or 0.05 MPa), from a stepwise run; nucleus pressure
+under 2000 N vs Adams et al. 1996 (mean +- SD); unloaded pressure vs Wilke et al. 1999 (0.05-0.2
+MPa); intact L5-S1 vs Panjabi et al. 1994 (10 N*m, from a run with --preload 100) and Guan et
+al. 2007 (0.5-4 N*m, no preload), within 1 SD; ligament curves inside Pintar et al. 1992's
+corridors (mean +- 2 SD) and ligament forces on the ROM ramps below failure, from a ligaments
+run. Predictions (published data the calibration does not use): intact L4-L5 at 10 N*m vs
+Yamamoto et al. 1989 (+-20 %), disc alone at 2.5-10 N*m vs Han et al. 2010 (+-30 %). With
+--experiments CSV (e.g. curves of another study), every point at 2.5 N*m or more is compared
 with the model curve of its stage and level (+-30 % for the disc alone, +-20 % otherwise; rows
 of another level than L4-L5 are marked predictions) and drawn in the ROM figures.
 

@@ -21,7 +21,17 @@ from typing import Any
 from spinefem.io.experiments import missing_rom_note, shipped_rom
 from spinefem.io.reference import reference_rom
 from spinefem.names import LEVELS
-from spinefem.validation.acceptance import LEVEL, AcceptanceRow, acceptance_rows, tolerance_summary
+from spinefem.validation.acceptance import (
+    L5S1_SDS,
+    LEVEL,
+    PREDICTION,
+    TARGET,
+    USER,
+    AcceptanceRow,
+    acceptance_rows,
+    tally,
+    tolerance_summary,
+)
 from spinefem.validation.results import (
     Result,
     curves_of,
@@ -48,17 +58,27 @@ def run_missing(config: Any, out: Path, results: list[Result], directions: Seque
     runs = out / "runs"
     new: list[Result] = []
 
-    def have(stage: str) -> bool:
-        curves = curves_of([*results, *new], stage)
+    def have(stage: str, level: str = LEVEL, preload_N: float = 0.0) -> bool:
+        curves = curves_of([*results, *new], stage, level, preload_N)
         return all(model_rotation(curves, d, moment_Nm)[0] is not None for d in directions)
 
-    for stage in ("intact", "disc"):
-        if not have(stage):
-            log.info("report: running the %s L4-L5 range of motion", stage)
-            study = RomStudy(config, segment=LEVEL, stage=stage, directions=directions,
-                             moment_Nm=moment_Nm, refine=refine)
-            study.run(runs / f"rom_{stage}_L4-L5", force=True)
-            new.extend(find_results([runs / f"rom_{stage}_L4-L5"]))
+    # the intact segment without a preload (L4-L5 against Heuer and Yamamoto, L5-S1 against
+    # Guan, the ligaments of both levels), with Panjabi's 100 N preload, and the disc alone
+    runs_needed = [("intact", "L4-S1", 0.0, "rom_intact_L4-S1"),
+                   ("intact", "L4-S1", 100.0, "rom_intact_L4-S1_preload100"),
+                   ("disc", LEVEL, 0.0, "rom_disc_L4-L5")]
+    for stage, segment, preload, name in runs_needed:
+        levels = LEVELS if segment == "L4-S1" else (LEVEL,)
+        if preload:
+            levels = (LEVELS[1],)
+        if all(have(stage, lv, preload) for lv in levels):
+            continue
+        log.info("report: running the %s %s range of motion%s", stage, segment,
+                 f" with a {preload:g} N preload" if preload else "")
+        study = RomStudy(config, segment=segment, stage=stage, directions=directions,
+                         moment_Nm=moment_Nm, refine=refine, preload_N=preload)
+        study.run(runs / name, force=True)
+        new.extend(find_results([runs / name]))
     if not any(r.kind == "compression" for r in results):
         try:
             from spinefem.study.compression import CompressionStudy
@@ -86,7 +106,10 @@ def run_missing(config: Any, out: Path, results: list[Result], directions: Seque
         from spinefem.measures.ligaments import write_ligaments
 
         lig = prepare_output_dir(runs / "ligaments", force=True)
-        roms = [str(r.path) for r in [*results, *new] if r.kind in ("rom", "stepwise")]
+        # the failure check of the acceptance: the intact ramps (both levels, with and without
+        # the preload), not the stages with structures removed
+        roms = [str(r.path) for r in [*results, *new]
+                if r.kind == "rom" and r.summary.get("stage") == "intact"]
         if MPI.COMM_WORLD.rank == 0:
             write_ligaments(config, lig, LEVELS, None, 101, roms)
         MPI.COMM_WORLD.barrier()
@@ -243,14 +266,19 @@ def _result_section(r: Result, figures: Path, experiments: Sequence[Any]) -> lis
 
 #: The shipped experimental data, as the last section of the report lists it.
 SHIPPED_DATA = [
-    "- Intact L4-L5 ROM at 10 N m: Yamamoto I, Panjabi MM, Crisco T, Oxland T. Spine "
+    "- Intact L4-L5 ROM at 10 N m (prediction): Yamamoto I, Panjabi MM, Crisco T, Oxland T. Spine "
     "1989;14:1256-60.",
-    "- L4-L5 disc alone: Han et al. 2010 polynomials (AnyBody Managed Model "
+    "- L4-L5 disc alone (prediction): Han et al. 2010 polynomials (AnyBody Managed Model "
     "Repository), checked against Heuer et al. 2007, J Biomech 40:271-280.",
     "- L4-L5 ROM at every step-wise condition, 1-10 N m: Heuer F, Schmidt H, Klezl Z, Claes L, "
     "Wilke HJ. J Biomech 2007;40:271-280 (Table 1, medians of 8 specimens); nucleus pressure "
     "under flexion and extension at the same conditions: Heuer et al. J Biomech 2007;40:795-803 "
     "(Figs. 7-8).",
+    "- Intact L5-S1 ROM: Panjabi MM, Oxland TR, Yamamoto I, Crisco JJ. JBJS-Am 1994;76:413-24 "
+    "(10 N m, 100 N preload, mean +- SD of 9 specimens); Guan Y, Yoganandan N, Moore J, et al. "
+    "J Biomech 2007;40:1975-80 (0.5-4 N m, no preload, mean +- SD of 10 columns).",
+    "- Ligament force-elongation curves to failure: Pintar FA, Yoganandan N, Myers T, Elhagediab "
+    "A, Sances A. J Biomech 1992;25:1351-6 (Fig. 1, L4-S1 group); ITL: Chazal et al. 1985.",
     "- Nucleus pressure under 2000 N: Adams MA, McNally DS, Dolan P. JBJS-Br "
     "1996;78:965 (1.74 +- 0.52 MPa).",
     "- Unloaded in vivo L4-L5 pressure (lying prone): Wilke et al. Spine 1999;24:755 "
@@ -268,20 +296,31 @@ LIFTING_NOTE = (
 
 def report_markdown(content: ReportContent, figures: Path) -> str:
     """The text of report.md; copies (or draws) each result's figures into ``figures``."""
-    rows = content.rows
-    passed = sum(r.passed is True for r in rows)
-    failed = sum(r.passed is False for r in rows)
-    missing = sum(r.passed is None for r in rows)
+    header = ["quantity", "case", "model", "experiment", "difference", "tolerance", "verdict",
+              "source", "model result"]
+    groups = {g: [r for r in content.rows if r.group == g] for g in (TARGET, PREDICTION, USER)}
+    counts = {g: "{} pass, {} fail, {} not run".format(*tally(rows))
+              for g, rows in groups.items()}
     md = ["# spinefem validation report", "",
-          f"Model against experiment: **{passed} pass, {failed} fail, {missing} not run** "
-          f"({len(rows)} targets; tolerances: "
-          f"{tolerance_summary()}).", ""]
-    md += ["## Model against experiment", "",
-           _md_table(["quantity", "case", "model", "experiment", "difference", "tolerance",
-                      "verdict", "source", "model result"], [r.cells() for r in rows]), "",
-           "Units: degrees for rotations, MPa for pressures. ROM is the rotation of the level's "
-           "cranial vertebra relative to its caudal one (L4 to L5, L5 to S1) at the experimental "
-           "moment (model curve interpolated).", ""]
+          f"Targets (what the model is calibrated on and must meet): **{counts[TARGET]}** "
+          f"({len(groups[TARGET])} rows). Predictions (published data the calibration did not "
+          f"use): **{counts[PREDICTION]}** ({len(groups[PREDICTION])} rows)."
+          + (f" User data: **{counts[USER]}** ({len(groups[USER])} rows)." if groups[USER]
+             else "")
+          + f" Tolerances: {tolerance_summary()}.", ""]
+    md += ["## Targets", "", _md_table(header, [r.cells() for r in groups[TARGET]]), "",
+           "A step-wise line counts points (the misses are listed in the step-wise section); "
+           "the L5-S1 rows without a preload count Guan et al.'s points of one direction within "
+           f"{L5S1_SDS:g} SD and give the farthest in SDs (+ more flexible than the mean).", ""]
+    md += ["## Predictions (not used by the calibration)", "",
+           _md_table(header, [r.cells() for r in groups[PREDICTION]]), ""]
+    if groups[USER]:
+        md += ["## User data (report --experiments)", "",
+               _md_table(header, [r.cells() for r in groups[USER]]), ""]
+    md += ["Units: degrees for rotations, MPa for pressures, N for forces. ROM is the rotation of "
+           "the level's cranial vertebra relative to its caudal one (L4 to L5, L5 to S1) at the "
+           "experimental moment (model curve interpolated), from runs with the experiment's "
+           "axial preload.", ""]
     for r in content.results:
         if r.kind == "stepwise":
             md += _stepwise_section(r)

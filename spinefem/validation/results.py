@@ -22,8 +22,8 @@ from spinefem.validation.acceptance import LEVEL
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Result", "curves_of", "find_results", "model_rotation", "read_rom_csv",
-           "unloaded_pressure"]
+__all__ = ["Result", "curves_of", "find_results", "model_rotation", "preload_of",
+           "read_rom_csv", "unloaded_pressure"]
 
 
 @dataclass
@@ -94,18 +94,25 @@ def read_rom_csv(path: str | Path) -> list[RomCurve]:
     return list(curves.values())
 
 
-def curves_of(results: Sequence[Result], stage: str,
-              level: str = LEVEL) -> list[tuple[RomCurve, str]]:
+def preload_of(result: Result) -> float:
+    """The axial follower preload (N) a rom result held while its moments ramped (0: none)."""
+    return float(result.summary.get("preload_N") or 0.0)
+
+
+def curves_of(results: Sequence[Result], stage: str, level: str = LEVEL,
+              preload_N: float = 0.0) -> list[tuple[RomCurve, str]]:
     """Curves of ``stage`` at ``level`` with their result's name, in order of preference.
 
     A one-level rom run of that level first, then a stepwise run, then the level within a
-    two-level (L4-S1) run.
+    two-level (L4-S1) run; only runs with the axial preload ``preload_N`` (stepwise runs have
+    none), so that data tested with a preload meet curves with the same one.
     """
     def rank(r: Result) -> int:
         return {"rom": 0 if r.summary.get("segment") == level else 2, "stepwise": 1}[r.kind]
 
     out = []
-    for r in sorted((r for r in results if r.kind in ("rom", "stepwise")), key=rank):
+    for r in sorted((r for r in results if r.kind in ("rom", "stepwise")
+                     and abs(preload_of(r) - preload_N) < 1e-9), key=rank):
         if (r.path / "rom.csv").exists():
             out += [(c, r.name) for c in read_rom_csv(r.path / "rom.csv")
                     if c.stage == stage and c.level == level]
