@@ -116,24 +116,35 @@ def plot_bulge(bulge_mm: Mapping[str, Mapping[str, float]],
 def plot_peak_bars(values: Mapping[str, Mapping[str, Sequence[float]]],
                    directions: Sequence[str], ylabel: str, title: str, note: str,
                    target: Path, unloaded: Mapping[str, Mapping[str, float]] | None = None,
+                   experiment: Mapping[str, Mapping[str, Sequence[float]]] | None = None,
+                   experiment_label: str = "",
                    ) -> None:
-    """Bars of a value at the peak moment: one panel per level, a bar per direction and stage.
+    """Bars of a value at the peak moment: one panel per level, a bar per direction and series.
 
-    ``values[level][stage]``: one value per direction; ``unloaded[stage][level]``: a dashed
-    line per stage (the swollen unloaded value), if given; ``note`` is written in each panel.
+    ``values[level][series]``: one value per direction (a series is a stage, or a stage and a
+    side); ``unloaded[series][level]``: a dashed line per series (the swollen unloaded value), if
+    given; ``experiment[level][series]``: experimental values per direction (NaN where there
+    is none), drawn as black markers on the series' bars with ``experiment_label``; ``note``
+    is written in each panel.
     """
     plt = _plt()
     levels = list(values)
-    stages = list(next(iter(values.values()))) if values else []
+    series = list(next(iter(values.values()))) if values else []
     fig, axes = plt.subplots(1, len(levels), figsize=(6.5 * len(levels), 4.2), squeeze=False)
-    width = 0.8 / len(stages)
+    width = 0.8 / len(series)
     for ax, lv in zip(axes[0], levels, strict=True):
-        for k, stage in enumerate(stages):
-            ax.bar(np.arange(len(directions)) + k * width, values[lv][stage], width,
-                   label=f"spinefem {stage}")
+        labelled = False
+        for k, name in enumerate(series):
+            x = np.arange(len(directions)) + k * width
+            ax.bar(x, values[lv][name], width, label=f"spinefem {name}")
             if unloaded is not None:
-                ax.axhline(unloaded[stage].get(lv, np.nan), ls="--", lw=0.8, color=f"C{k}",
-                           label=f"unloaded (swollen), {stage}")
+                ax.axhline(unloaded[name].get(lv, np.nan), ls="--", lw=0.8, color=f"C{k}",
+                           label=f"unloaded (swollen), {name}")
+            exp = np.asarray((experiment or {}).get(lv, {}).get(name, []), dtype=float)
+            if exp.size and np.isfinite(exp).any():
+                ax.plot(x, exp, "k_", ms=12, mew=2,
+                        label=None if labelled else experiment_label)
+                labelled = True
         ax.set_xticks(np.arange(len(directions)) + 0.4 - width / 2,
                       [d.replace("_", "\n") for d in directions], fontsize=7)
         ax.set_ylabel(ylabel)

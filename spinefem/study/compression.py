@@ -30,14 +30,17 @@ log = logging.getLogger(__name__)
 __all__ = ["ADAMS_FORCE_N", "MEASURE_DEFINITIONS", "NOT_SHIPPED", "CompressionCase",
            "CompressionStudy"]
 
-#: The experimental bulge and IDP-under-moments data the paper compares with, not shipped here.
+#: What the bulge and IDP-under-moments figures have beside them (the bulge data the paper
+#: compares with are not shipped).
 NOT_SHIPPED = {
     "bulge": ("no experimental numbers shipped: the paper compares with Heuer et al. 2008 "
               "(L3-L4 disc, laser scanning), whose values are not in spinefem/data; it reports "
               "only that the experimental bulging was 12.8-30.6 % lower than its FE predictions "
               "at 7.5 N*m"),
-    "idp": ("no experimental numbers shipped: the paper compares with the median and range of "
-            "Heuer et al. 2007 (L4-L5, L5-S1), whose values are not in spinefem/data"),
+    "idp": ("L4-L5 flexion and extension: the medians of Heuer et al. 2007b at every stage "
+            "(spinefem/data/idp_stepwise_L4L5_heuer2007b.csv, drawn); lateral bending and axial "
+            "rotation are given there only as regressions on the ROM, and L5-S1 not at all, so "
+            "those bars have no data beside them"),
 }
 
 ADAMS_FORCE_N = 2000.0

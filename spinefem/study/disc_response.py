@@ -16,8 +16,10 @@ from typing import Any, ClassVar
 
 from mpi4py import MPI
 
+from spinefem.io.reference import HEUER_IDP, heuer_pressure, source_of
 from spinefem.measures.disc import BULGE_SECTORS, DiscMeasures
 from spinefem.measures.sectors import SectorFields
+from spinefem.names import LEVELS
 from spinefem.plots.disc import plot_peak_bars
 from spinefem.study.base import Run, Study
 from spinefem.study.compression import MEASURE_DEFINITIONS, NOT_SHIPPED
@@ -26,6 +28,8 @@ from spinefem.study.store import CaseStore
 log = logging.getLogger(__name__)
 
 __all__ = ["DiscCase", "DiscResponseStudy"]
+
+_IDP_NOTE = NOT_SHIPPED["idp"]
 
 #: The one-sided bulge sectors written to disc_response.csv, in order.
 _CSV_SECTORS = tuple(s for s, regs in BULGE_SECTORS.items() if len(regs) == 1)
@@ -331,21 +335,41 @@ class DiscResponseStudy(Study):
         return res.states[-1]
 
     def _bars(self, target: Path, what: str) -> None:
-        """bulge.png (max lateral bulge; L4-L5 only when present) or idp.png, by direction."""
+        """bulge.png (each lateral side's bulge; L4-L5 only when present) or idp.png.
+
+        The bulge bars are the mean over the mid-height ring of the left and of the right
+        lateral sector: bending to one side bulges that side and draws the other in, so the
+        largest over both sides would rank lateral bending first whatever a one-sided scanner
+        sees (docs/validation/README.md). The pressure bars carry Heuer et al. 2007b's medians
+        (L4-L5, flexion and extension) where the stage and moment have one.
+        """
         first = self.results[0].states[-1]
         levels = list(first["idp_MPa"] if what == "idp" else first["bulge_mm"])
         if what == "bulge" and "L4-L5" in levels:
             levels = ["L4-L5"]  # the paper's Fig. 8
-
-        def value(peak: dict[str, Any], lv: str) -> float:
-            return (peak["idp_MPa"].get(lv, float("nan")) if what == "idp"
-                    else peak["bulge_mm"][lv]["lateral"]["max"])
-
-        values = {lv: {stage: [value(self._peak(stage, d), lv) for d in self.directions]
-                       for stage in self.stages} for lv in levels}
+        if what == "idp":
+            values = {lv: {st: [self._peak(st, d)["idp_MPa"].get(lv, float("nan"))
+                                for d in self.directions] for st in self.stages}
+                      for lv in levels}
+            heuer = self._heuer_pressure(levels)
+            plot_peak_bars(values, self.directions, "intradiscal pressure (MPa)",
+                           f"{self.segment} segment, {self.moment_Nm:g} N*m", _IDP_NOTE, target,
+                           unloaded=self.summary["unloaded_idp_MPa"], experiment=heuer,
+                           experiment_label=f"{source_of(HEUER_IDP)}, median")
+            return
+        sides = {"left": "lateral_left", "right": "lateral_right"}
+        values = {lv: {f"{st}, {side} side": [self._peak(st, d)["bulge_mm"][lv][sector]["mean"]
+                                              for d in self.directions]
+                       for st in self.stages for side, sector in sides.items()}
+                  for lv in levels}
         plot_peak_bars(values, self.directions,
-                       "intradiscal pressure (MPa)" if what == "idp"
-                       else "max lateral bulge (mm, outward +)",
-                       f"{self.segment} segment, {self.moment_Nm:g} N*m", NOT_SHIPPED[what],
-                       target,
-                       unloaded=self.summary["unloaded_idp_MPa"] if what == "idp" else None)
+                       "lateral bulge, mid-height mean of one side (mm, outward +)",
+                       f"{self.segment} segment, {self.moment_Nm:g} N*m", NOT_SHIPPED["bulge"],
+                       target)
+
+    def _heuer_pressure(self, levels: list[str]) -> dict[str, dict[str, list[float]]]:
+        """Heuer et al. 2007b's median pressure per stage and direction at the peak moment."""
+        data = {(p.stage, p.direction): p.idp_MPa for p in heuer_pressure()
+                if abs(p.moment_Nm - self.moment_Nm) < 1e-9}
+        return {lv: {st: [data.get((st, d), float("nan")) if lv == LEVELS[0] else float("nan")
+                          for d in self.directions] for st in self.stages} for lv in levels}

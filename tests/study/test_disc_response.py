@@ -194,11 +194,37 @@ def test_disc_response_outputs(mpi_tmp_path):
     lateral = summary["lateral_bulge_mm"]["intact"]["L4-L5"]["lateral_bending_right"]
     assert lateral["right_mean"] > 0 > lateral["left_mean"]  # the compressed side bulges
     assert "no experimental numbers shipped" in summary["experiment"]["bulge"]
+    assert "Heuer et al. 2007b" in summary["experiment"]["idp"]
     # stage -> level -> direction, as the bulge
     e = summary["annulus_surface_strain_pct"]["intact"]["L4-L5"]["lateral_bending_right"]
     assert e["axial_min"] < e["axial_max"] and e["circumferential_min"] < e["circumferential_max"]
     sectors = summary["sectors"]["intact"]["L4-L5"]["lateral_bending_right"]
     assert sectors["lateral"]["fibre_stretch_p95"] <= sectors["lateral"]["fibre_stretch"]
+
+
+@pytest.mark.serial
+def test_pressure_bars_carry_heuer_2007b_where_it_has_data(tmp_path):
+    """idp.png: Heuer's medians at the stage, direction and moment; NaN where there are none
+    (lateral bending, L5-S1, a moment not tabulated)."""
+    from spinefem.io.reference import heuer_pressure
+    from spinefem.plots.disc import plot_peak_bars
+
+    study = DiscResponseStudy(load_config(COARSE), segment="L4-S1", stages=("intact", "facets"),
+                              directions=("flexion", "extension", "lateral_bending_left"),
+                              moment_Nm=7.5)
+    heuer = study._heuer_pressure(["L4-L5", "L5-S1"])
+    data = {(p.stage, p.direction): p.idp_MPa for p in heuer_pressure() if p.moment_Nm == 7.5}
+    for stage in ("intact", "facets"):
+        flexion, extension, bending = heuer["L4-L5"][stage]
+        assert flexion == data[(stage, "flexion")] and extension == data[(stage, "extension")]
+        assert np.isnan(bending) and np.isnan(heuer["L5-S1"][stage]).all()
+    assert np.isnan(DiscResponseStudy(load_config(COARSE), segment="L4-L5", stages=("intact",),
+                                      directions=("flexion",), moment_Nm=6.0)
+                    ._heuer_pressure(["L4-L5"])["L4-L5"]["intact"]).all()
+    values = {"L4-L5": {s: [0.3, 0.2, 0.25] for s in ("intact", "facets")}}
+    plot_peak_bars(values, study.directions, "IDP", "test", "note", tmp_path / "idp.png",
+                   experiment={"L4-L5": heuer["L4-L5"]}, experiment_label="Heuer 2007b")
+    assert (tmp_path / "idp.png").stat().st_size > 1000
 
 
 def _numbers(summary: dict) -> dict[str, float]:
