@@ -27,6 +27,10 @@ of ranks per direction; otherwise that direction starts again). --resume with ot
 (segment, stage, moment, control, refinement, swelling, preload) or another configuration (the
 values --config resolves to) than a stored direction is an error (exit code 2); other
 --directions only add or leave out directions.
+
+Prints the ROM at the peak moment beside the experiment, with the specimens' spread where the
+shipped data give one (Heuer et al. 2007's intact range at L4-L5 without a preload; Panjabi et
+al. 1994's mean +- 1 SD at L5-S1 with --preload 100) and whether the model lies inside it.
 """
 
 from __future__ import annotations

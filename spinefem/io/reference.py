@@ -33,7 +33,7 @@ from spinefem.names import DIRECTIONS, LEVELS, STAGE_CONDITIONS, STAGES
 
 __all__ = ["HEUER_IDP", "HEUER_ROM", "L5S1_ROM", "PINTAR_CURVES", "L5S1Point",
            "LigamentCorridor", "PressurePoint", "StepwisePoint", "heuer_pressure", "heuer_rom",
-           "l5s1_rom", "pintar_corridors", "reference_rom"]
+           "l5s1_rom", "pintar_corridors", "reference_band", "reference_rom"]
 
 HEUER_ROM = "rom_stepwise_L4L5_heuer2007.csv"
 HEUER_IDP = "idp_stepwise_L4L5_heuer2007b.csv"
@@ -257,3 +257,27 @@ def reference_rom(stage: str, preload_N: float = 0.0) -> list[RomPoint]:
     if stage == "intact":
         out += [p.rom_point() for p in l5s1_rom() if abs(p.preload_N - preload_N) < 1e-9]
     return out
+
+
+def reference_band(stage: str, level: str, direction: str, moment_Nm: float,
+                   preload_N: float = 0.0) -> tuple[float, float, str] | None:
+    """The spread of the specimens at a point these data have, as (low, high, what) in deg.
+
+    The intact L4-L5 specimens' range (min-max) of Heuer 2007; at L5-S1 the mean +- 1 SD of
+    the study tested with ``preload_N`` (Panjabi 1994 with 100 N, Guan 2007 without). None
+    where the data give no spread (a defect stage: medians only) or have no point.
+    """
+    if stage != "intact":
+        return None
+    if level == LEVELS[0] and not preload_N:
+        for p in heuer_rom():
+            if (p.stage == stage and p.direction == direction and p.intact_range_deg
+                    and abs(p.moment_Nm - moment_Nm) < 1e-9):
+                return (*p.intact_range_deg, "min-max")
+        return None
+    if level == LEVELS[1]:
+        for q in l5s1_rom():
+            if (q.direction == direction and abs(q.moment_Nm - moment_Nm) < 1e-9
+                    and abs(q.preload_N - preload_N) < 1e-9):
+                return (q.rotation_deg - q.sd_deg, q.rotation_deg + q.sd_deg, "mean +- 1 SD")
+    return None

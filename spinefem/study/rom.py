@@ -505,7 +505,12 @@ class RomStudy(Study):
         return rows
 
     def print_table(self) -> None:
-        """Print model against experiment on rank 0."""
+        """Print model against experiment on rank 0.
+
+        Beside the experiment's value, the specimens' spread where the shipped data give one
+        (:func:`spinefem.io.reference.reference_band`: Heuer's intact range at L4-L5, the L5-S1
+        mean +- 1 SD of the study with this preload) and whether the model lies inside it.
+        """
         from mpi4py import MPI
 
         if MPI.COMM_WORLD.rank != 0:
@@ -513,16 +518,26 @@ class RomStudy(Study):
         from rich.console import Console
         from rich.table import Table
 
+        from spinefem.io.reference import reference_band
+
         table = Table(title=f"ROM at {self.moment_Nm:g} N*m: {self.segment} {self.stage}"
                             f"{self._preload_text()}")
-        for col in ("level", "direction", "model (deg)", "experiment (deg)", "difference"):
+        for col in ("level", "direction", "model (deg)", "experiment (deg)", "difference",
+                    "specimens (deg)", "model inside"):
             table.add_column(col)
         sources = []
         for level, direction, model, exp, source in self.comparison():
             diff = f"{100 * (model - exp) / exp:+.0f} %" if exp else ""
             if source and source not in sources:
                 sources.append(source)
-            table.add_row(level, direction, f"{model:.2f}", f"{exp:.2f}" if exp else "-", diff)
+            band = reference_band(self.stage, level, direction, self.moment_Nm, self.preload_N)
+            spread, inside = "-", "-"
+            if band is not None and exp:
+                lo, hi, what = band
+                spread = f"{lo:.2f}-{hi:.2f} ({what})"
+                inside = "yes" if lo <= model <= hi else "no"
+            table.add_row(level, direction, f"{model:.2f}", f"{exp:.2f}" if exp else "-", diff,
+                          spread, inside)
         console = Console()
         console.print(table)
         for source in sources:

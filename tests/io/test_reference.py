@@ -69,3 +69,24 @@ def test_reference_rom_of_a_study_matches_its_stage_and_preload():
     loaded = reference.reference_rom("intact", preload_N=100.0)
     assert {p.source.split()[0] for p in loaded if p.level == "L5-S1"} == {"Panjabi"}
     assert {p.level for p in reference.reference_rom("disc")} == {"L4-L5"}
+
+
+def test_reference_band_is_the_specimens_spread_of_the_right_study():
+    lo, hi, what = reference.reference_band("intact", "L4-L5", "flexion", 10.0)
+    heuer = next(p for p in reference.heuer_rom() if p.stage == "intact"
+                 and p.direction == "flexion" and p.moment_Nm == 10.0)
+    assert (lo, hi) == heuer.intact_range_deg and lo < heuer.rotation_deg < hi
+    assert what == "min-max"
+    panjabi = next(p for p in reference.l5s1_rom() if p.study == "Panjabi1994"
+                   and p.direction == "extension")
+    lo, hi, what = reference.reference_band("intact", "L5-S1", "extension", 10.0, 100.0)
+    assert (lo, hi) == pytest.approx((panjabi.rotation_deg - panjabi.sd_deg,
+                                      panjabi.rotation_deg + panjabi.sd_deg))
+    assert what == "mean +- 1 SD"
+    # no spread: a defect stage (medians only), Panjabi's moment without his preload, Heuer
+    # with a preload, a moment not tabulated
+    assert reference.reference_band("disc", "L4-L5", "flexion", 10.0) is None
+    assert reference.reference_band("intact", "L5-S1", "extension", 10.0) is None
+    assert reference.reference_band("intact", "L4-L5", "flexion", 10.0, 100.0) is None
+    assert reference.reference_band("intact", "L4-L5", "flexion", 6.0) is None
+    assert reference.reference_band("intact", "L5-S1", "flexion", 4.0)[2] == "mean +- 1 SD"

@@ -154,3 +154,26 @@ def test_preload_is_held_while_the_moment_ramps():
     assert abs(rom1 - rom0) > 0.01 * rom0, (rom0, rom1)
     assert all(b["idp_MPa"]["L4-L5"] > a["idp_MPa"]["L4-L5"]
                for a, b in zip(plain.states[-1:], loaded.states[-1:], strict=True))
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("preload", [0.0, 100.0])
+def test_printed_table_says_whether_the_model_is_inside_the_specimens(preload, capsys,
+                                                                      monkeypatch):
+    """The table of ``make run``: Heuer's intact range at L4-L5 without a preload, Panjabi's
+    mean +- 1 SD at L5-S1 with his 100 N preload, nothing to judge otherwise."""
+    from spinefem.config import load_config
+    from spinefem.study.rom import RomStudy
+
+    monkeypatch.setenv("COLUMNS", "200")
+    study = RomStudy(load_config(None), segment="L4-S1", stage="intact", preload_N=preload)
+    study.summary = {"rom_deg": {"L4-L5": {"flexion": 7.0}, "L5-S1": {"flexion": 20.0}}}
+    study.print_table()
+    rows = {ln.split()[1]: ln for ln in capsys.readouterr().out.splitlines()
+            if ln.split()[1:2] in (["L4-L5"], ["L5-S1"])}
+    if preload:
+        assert rows["L4-L5"].rstrip(" │").endswith("-")  # Heuer tested without a preload
+        assert "6.56-10.94 (mean +- 1 SD)" in rows["L5-S1"] and " no " in rows["L5-S1"]
+    else:
+        assert "4.86-9.49 (min-max)" in rows["L4-L5"] and " yes " in rows["L4-L5"]
+        assert rows["L5-S1"].rstrip(" │").endswith("-")  # Guan stops at 4 N*m
