@@ -314,6 +314,32 @@ def test_longitudinal_ligament_pre_tension_shifts_the_curve(name):
         config.build(LigamentOptions, {f"slack_{name}": "taut"})
 
 
+def test_intertransverse_pre_tension_shifts_the_linear_law():
+    """slack_ITL < 0: Chazal's linear law starts before the geometric length."""
+    for level in ("L4-L5", "L5-S1"):
+        # the default 0 is the law as it was, bit for bit: F = k (l - L) from L on
+        taut = LigamentOptions(dataset="pintar1992_curves").law("ITL", level)
+        assert taut == PintarLaw.pintar1992("ITL", level) and taut.slack == 0.0
+        lengths = L_REF + np.linspace(-2.0, 6.0, 33)
+        f, df = taut.force(lengths, L_REF)
+        assert np.array_equal(f, np.maximum(lengths - L_REF, 0.0) * taut.stiffness)
+        assert np.array_equal(df, np.where(lengths > L_REF, taut.stiffness, 0.0))
+        tense = LigamentOptions(dataset="pintar1992_curves", slack_ITL=-0.6).law("ITL", level)
+        np.testing.assert_allclose(tense.slack_length(L_REF), L_REF - 0.6)
+        np.testing.assert_allclose(tense.force(lengths - 0.6, L_REF)[0], f, rtol=1e-12,
+                                   atol=1e-12)
+        np.testing.assert_allclose(tense.energy(lengths - 0.6, L_REF),
+                                   taut.energy(lengths, L_REF), rtol=1e-12, atol=1e-12)
+        assert tense.force(np.array([L_REF]), L_REF)[0][0] == pytest.approx(
+            0.6 * taut.stiffness)  # in tension at L
+    # the other ligaments are untouched; the other data sets refuse it, by name
+    assert (LigamentOptions(dataset="pintar1992_curves", slack_ITL=-0.6).law("LF", "L4-L5")
+            == LigamentOptions(dataset="pintar1992_curves").law("LF", "L4-L5"))
+    for dataset in ("remus2021", "bilinear", "pintar1992"):
+        with pytest.raises(InputError, match="slack_ITL"):
+            LigamentOptions(dataset=dataset, slack_ITL=-0.6).law("ITL", "L4-L5")
+
+
 def test_ligament_options_select_dataset_and_scale():
     opts = LigamentOptions()
     assert opts.dataset == "pintar1992_curves"

@@ -17,19 +17,19 @@ Laws (frozen dataclasses; parameters are fields with unit/source/bounds metadata
 - :class:`PintarLaw`, d = l - l0 (mm): F = k d (linear), or with a toe of length dt:
   F = k d^2/(2 dt) for 0 < d < dt, F = k (d - dt/2) beyond (C1).
 
-Default data set: ``pintar1992_curves``, the set of the step-wise calibration. Each ligament is
-the mean whole-ligament force-elongation curve of Pintar et al. 1992 (Fig. 1, L4-S1 group, both
+Default data set: ``pintar1992_curves``, the set of the step-wise calibration. Each ligament is the
+mean whole-ligament force-elongation curve of Pintar et al. 1992 (Fig. 1, L4-S1 group, both
 levels), a :class:`TabulatedLaw` from (0, 0) through a quadratic toe (zero stiffness at zero
-elongation: the crimped collagen straightening) to the mean at 20 % of the failure elongation,
-then the means at 40, 60 and 80 % and the failure point. It starts at the geometric length, or
-after an in situ slack for the LF, ISL and SSL (``slack_<NAME>``, the LF's negative for a
-pre-tension); the calibration scales each curve only within its corridor, mean +- 2 SD where
-measured (:func:`corridor_scale_bounds`). The intertransverse ligament, which Pintar did not
-test, takes the linear stiffness of Chazal et al. 1985 (50 N/mm, both levels). The other sets:
-``remus2021`` (the toe-region parameters of an open lumbosacral model, fitted as a whole, per
-level, with a CL), ``pintar1992`` (the linear stiffnesses per level, no CL) and ``bilinear``
-(level-independent moduli). :class:`LigamentOptions` (a config section) picks the data set, a
-calibration force factor per ligament and the slacks.
+elongation: the crimped collagen straightening) to the mean at 20 % of the failure elongation, then
+the means at 40, 60 and 80 % and the failure point. It starts at the geometric length, or after an
+in situ slack (``slack_<NAME>``: the ISL's and SSL's positive, the LF's, ALL's and PLL's negative
+for a pre-tension); the calibration scales each curve only within its corridor, mean +- 2 SD where
+measured (:func:`corridor_scale_bounds`). The intertransverse ligament, which Pintar did not test,
+takes the linear stiffness of Chazal et al. 1985 (50 N/mm, both levels), from its geometric length
+or a pre-tension (``slack_ITL`` < 0). The other sets: ``remus2021`` (the toe-region parameters of
+an open lumbosacral model, fitted as a whole, per level, with a CL), ``pintar1992`` (the linear
+stiffnesses per level, no CL) and ``bilinear`` (level-independent moduli). :class:`LigamentOptions`
+(a config section) picks the data set, a calibration force factor per ligament and the slacks.
 """
 
 from __future__ import annotations
@@ -225,7 +225,7 @@ class BilinearLaw(_StrainLaw):
 class PintarLaw:
     """Linear stiffness above slack (Pintar et al. 1992), optionally with a quadratic toe.
 
-    d = l - l0 (mm), l0 = L (1 + reference_strain), dt = toe_elongation:
+    d = l - l0 (mm), l0 = L (1 + reference_strain) + slack, dt = toe_elongation:
     F = k d for d > 0 (dt = 0);  with a toe: F = k d^2/(2 dt) for 0 < d < dt, k (d - dt/2) beyond.
     Defaults: ALL at L4-L5 of Pintar 1992.
     """
@@ -233,13 +233,17 @@ class PintarLaw:
     stiffness: float = param(40.5, "N/mm", _PINTAR, (0.0, math.inf))
     toe_elongation: float = param(0.0, "mm", "none (0 = linear law)", (0.0, math.inf))
     reference_strain: float = param(0.0, "-", "none (geometric length is slack)", (-0.9, 10.0))
+    slack: float = param(0.0, "mm", "none (0: the slack length is L (1 + reference_strain))",
+                         (-math.inf, math.inf),
+                         doc="in situ slack added to the slack length; negative: a pre-tension")
 
     def __post_init__(self) -> None:
         validate(self)
 
     def slack_length(self, reference_length: np.ndarray) -> np.ndarray:
-        """l0 = L (1 + reference_strain) (mm)."""
-        return np.asarray(reference_length, dtype=float) * (1.0 + self.reference_strain)
+        """l0 = L (1 + reference_strain) + slack (mm)."""
+        l0 = np.asarray(reference_length, dtype=float) * (1.0 + self.reference_strain)
+        return l0 + self.slack if self.slack else l0
 
     def force(self, length: np.ndarray, reference_length: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -510,6 +514,14 @@ class LigamentOptions:
     slack_PLL: float = _pretension(
         "Heuer et al. 2007's specimens moved their neutral towards flexion when the PLL was "
         "cut, so it was under tension in the neutral posture (an extension moment)")
+    slack_ITL: float = param(
+        0.0, "mm", "calibration parameter: Heuer et al. 2007's specimens moved their neutral "
+        "towards flexion when the vertebral arches, with the transverse processes, were cut, so "
+        "the arches held a posterior tension in the neutral posture (an extension moment), "
+        "taken by the intertransverse ligament; bounded by minus 20 % of its failure elongation "
+        "(Chazal et al. 1985; spinefem.calibration.parameters)", (-math.inf, math.inf),
+        doc="elongation (mm) from the geometric length to where the linear law starts; "
+        "negative: a pre-tension (pintar1992_curves only)")
     slack_ISL: float = param(0.0, "mm", _SLACK, (0.0, math.inf), doc=_SLACK_DOC)
     slack_SSL: float = param(0.0, "mm", _SLACK, (0.0, math.inf), doc=_SLACK_DOC)
 
@@ -529,9 +541,14 @@ class LigamentOptions:
                 law, reference_strain=self.reference_strain_scale_CL * law.reference_strain)
         slack = getattr(self, f"slack_{ligament}", 0.0)
         if slack:
-            if not isinstance(law, TabulatedLaw):
-                raise InputError(f"ligaments.slack_{ligament} = {slack!r}: only the tabulated "
-                                 "curves of dataset = 'pintar1992_curves' take a slack; set it "
-                                 "to 0 or choose that data set")
-            law = dataclasses.replace(law, elongation=tuple(e + slack for e in law.elongation))
+            if self.dataset != "pintar1992_curves":
+                raise InputError(f"ligaments.slack_{ligament} = {slack!r}: only the laws of "
+                                 "dataset = 'pintar1992_curves' take a slack; set it to 0 or "
+                                 "choose that data set")
+            if isinstance(law, TabulatedLaw):
+                law = dataclasses.replace(law, elongation=tuple(e + slack
+                                                                for e in law.elongation))
+            else:  # the intertransverse ligament's linear law (Chazal et al. 1985)
+                assert isinstance(law, PintarLaw)
+                law = dataclasses.replace(law, slack=slack)
         return scale_law(law, getattr(self, f"scale_{ligament}"))
