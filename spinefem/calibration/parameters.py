@@ -16,11 +16,12 @@ Each stage of :data:`spinefem.names.STAGES` varies only the structure it adds:
   :data:`SLACK_LIGAMENTS`);
 - ``L5-S1`` (after ``intact``, the intact L5-S1 level): the five L5-S1 facet springs
   ``facets.l5_s1.<label>`` (and with ``facet_gaps`` their gaps), as the seed paper did;
-- ``facets``: the intertransverse ligament's ``ligaments.scale_ITL`` (it goes with the vertebral
-  arches) and the five spring stiffnesses ``facets.l4_l5.<label>`` (N/mm), optionally the gap
-  of each spring (``facets.l4_l5.gap_offset_<label>``, mm from the anatomy's facet gap: with
-  one gap for all five, the spring at the posterolateral edge always closes first in axial
-  rotation and the others never touch).
+- ``facets``: the intertransverse ligament's ``ligaments.scale_ITL`` and pre-tension
+  ``ligaments.slack_ITL`` (it goes with the vertebral arches) and the five spring stiffnesses
+  ``facets.l4_l5.<label>`` (N/mm), optionally the gap of each spring
+  (``facets.l4_l5.gap_offset_<label>``, mm from the anatomy's facet gap: with one gap for all five,
+  the spring at the posterolateral edge always closes first in axial rotation and the others never
+  touch).
 
 The optimiser works on the unit cube: :meth:`Parameter.to_unit` and :meth:`Parameter.from_unit`
 map each parameter to its bounds, logarithmically for scale factors and stiffnesses.
@@ -38,8 +39,9 @@ from spinefem.config import FACET_SPRING_LABELS
 from spinefem.errors import InputError
 from spinefem.forms.sectors import Sector
 
-__all__ = ["CORRIDOR_DATASET", "FACET_LABELS", "LIGAMENT_OF_STAGE", "SLACK_LIGAMENTS", "Parameter",
-           "config_set", "config_values", "config_with", "get_key", "set_key", "stage_parameters"]
+__all__ = ["CORRIDOR_DATASET", "FACET_LABELS", "FIRST_MEASURED_FRACTION", "LIGAMENT_OF_STAGE",
+           "SLACK_LIGAMENTS", "Parameter", "config_set", "config_values", "config_with",
+           "first_measured_elongation", "get_key", "set_key", "stage_parameters"]
 
 FACET_LABELS = FACET_SPRING_LABELS
 #: The ligament data set whose curves the ligament stages keep within Pintar's corridors.
@@ -55,9 +57,31 @@ LIGAMENT_OF_STAGE = {"ALL": "ALL", "PLL": "PLL", "facets": "ITL", "CL": "CL", "L
 #: J Biomech 1:211, found it under tension in the neutral posture), and so the longitudinal
 #: ligaments (-1 to 0): Heuer et al. 2007's specimens moved their neutral 0.75 deg towards
 #: extension when the ALL was cut (an anterior tension, a flexion moment) and 0.21 deg towards
-#: flexion when the PLL was cut (a posterior tension, an extension moment).
+#: flexion when the PLL was cut (a posterior tension, an extension moment). The intertransverse
+#: ligament likewise (-1 to 0, in units of 20 % of its failure elongation, Chazal et al. 1985:
+#: Pintar did not test it): the specimens moved their neutral 1.54 deg towards flexion when the
+#: vertebral arches, with the transverse processes, were cut (a posterior tension at the arches,
+#: an extension moment).
 SLACK_LIGAMENTS = {"ALL": (-1.0, 0.0), "PLL": (-1.0, 0.0), "LF": (-1.0, 0.0),
-                   "ISL": (0.0, 1.0), "SSL": (0.0, 1.0)}
+                   "ISL": (0.0, 1.0), "SSL": (0.0, 1.0), "ITL": (-1.0, 0.0)}
+#: The fraction of the failure elongation at which Pintar et al. 1992's curves start.
+FIRST_MEASURED_FRACTION = 0.2
+
+
+def first_measured_elongation(name: str) -> float:
+    """The elongation (mm) the slack bounds of ligament ``name`` are in units of.
+
+    Pintar et al. 1992's first measured point (20 % of failure) of the mean curve; for the
+    intertransverse ligament, which Pintar did not test, the same fraction of its failure
+    elongation at L4-L5 (Chazal et al. 1985's failure strain times the reference length of
+    ``spinefem/data/ligaments_pintar1992.csv``).
+    """
+    from spinefem.io.reference import pintar_corridors
+    from spinefem.mechanics.ligaments.laws import pintar1992_measurements
+
+    if name == "ITL":
+        return FIRST_MEASURED_FRACTION * pintar1992_measurements()[("ITL", "L4-L5")][1]
+    return pintar_corridors()[name].elongation_mm[0]
 
 
 @dataclass(frozen=True)
@@ -147,9 +171,7 @@ def stage_parameters(stage: str, sector_factors: bool = False,
     lo, hi = corridor_scale_bounds(name)
     out = [Parameter(f"ligaments.scale_{name}", stage, (f"ligaments.scale_{name}",), lo, hi)]
     if name in SLACK_LIGAMENTS:
-        from spinefem.io.reference import pintar_corridors
-
-        first = pintar_corridors()[name].elongation_mm[0]
+        first = first_measured_elongation(name)
         lo, hi = (first * b for b in SLACK_LIGAMENTS[name])
         out.append(Parameter(f"ligaments.slack_{name}", stage, (f"ligaments.slack_{name}",),
                              lo, hi, unit="mm", log=False))

@@ -88,7 +88,7 @@ def test_each_stage_varies_only_its_structure():
     names = {s: [p.name for p in cal.stage_parameters(s)] for s in STAGES}
     assert names["annulus_only"] == ["annulus.a1_scale", "annulus.a2_scale"]
     assert names["disc"] == ["swelling.dT"]
-    assert names["facets"] == ["ligaments.scale_ITL",
+    assert names["facets"] == ["ligaments.scale_ITL", "ligaments.slack_ITL",
                                *(f"facets.l4_l5.{k}" for k in cal.FACET_LABELS)]
     assert names["intact"] == ["ligaments.scale_SSL", "ligaments.slack_SSL"]
     assert names["ISL"] == ["ligaments.scale_ISL", "ligaments.slack_ISL"]
@@ -114,6 +114,11 @@ def test_slack_is_bounded_by_the_first_measured_elongation():
     for stage in ("LF", "ALL", "PLL"):
         (p,) = [p for p in cal.stage_parameters(stage) if p.name == f"ligaments.slack_{stage}"]
         assert (p.lo, p.hi, p.log) == (-pintar_corridors()[stage].elongation_mm[0], 0.0, False)
+    # the intertransverse ligament, which Pintar did not test: down to minus 20 % of its
+    # failure elongation at L4-L5 (Chazal 1985: strain 0.16 of 27.62 mm)
+    (p,) = [p for p in cal.stage_parameters("facets") if p.name == "ligaments.slack_ITL"]
+    assert (p.hi, p.log) == (0.0, False)
+    assert p.lo == pytest.approx(-0.2 * 0.16 * 27.62, rel=1e-12)
 
 
 def test_ligament_scales_keep_the_curves_in_their_corridors():
