@@ -287,7 +287,10 @@ class MixedFormulation:
             self.groups[mat] = (*self.groups.get(mat, ()), tag)
         self._symbolic = {m: _symbolic(m, mesh) for m in self.groups}
 
-        Pi = sum(self._density(m) * self.dx(tags) for m, tags in self.groups.items())
+        terms = [self._density(m) * self.dx(tags) for m, tags in self.groups.items()]
+        Pi: ufl.Form = terms[0]
+        for term in terms[1:]:
+            Pi = Pi + term
         if element == "Q1P0":
             inactive = self._inactive_indicator()
             if inactive is not None:
