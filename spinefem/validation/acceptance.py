@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from spinefem.names import LEVELS
@@ -251,7 +252,7 @@ def _ligament_rows(results: Sequence[Result]) -> list[AcceptanceRow]:
         ok = below == len(failure)
         text = (f"{below}/{len(failure)} below; largest {top['level']} {top['ligament']} "
                 f"{top['peak_N']:.0f} of {top['failure_N']:.0f} N ({top['case']})")
-    cases = ", ".join(s.get("from_rom") or []) or "no ROM run given"
+    cases = ", ".join(Path(p).name for p in s.get("from_rom") or []) or "no ROM run given"
     rows.append(AcceptanceRow(
         "ligament forces below failure", f"operating points of the ROM runs ({cases})", None,
         None, "below the failure force", ok, source, "N", origin, model_text=text,

@@ -103,12 +103,14 @@ def curves_of(results: Sequence[Result], stage: str, level: str = LEVEL,
               preload_N: float = 0.0) -> list[tuple[RomCurve, str]]:
     """Curves of ``stage`` at ``level`` with their result's name, in order of preference.
 
-    A one-level rom run of that level first, then a stepwise run, then the level within a
-    two-level (L4-S1) run; only runs with the axial preload ``preload_N`` (stepwise runs have
-    none), so that data tested with a preload meet curves with the same one.
+    A one-level rom run of that level first, then the level within a two-level (L4-S1) rom
+    run, then a stepwise run (which tabulates one side of each direction: its lateral bending
+    is to the right only, so a rom run of all directions keeps a side-to-side comparison within
+    one run); only runs with the axial preload ``preload_N`` (stepwise runs have none), so that
+    data tested with a preload meet curves with the same one.
     """
     def rank(r: Result) -> int:
-        return {"rom": 0 if r.summary.get("segment") == level else 2, "stepwise": 1}[r.kind]
+        return {"rom": 0 if r.summary.get("segment") == level else 1, "stepwise": 2}[r.kind]
 
     out = []
     for r in sorted((r for r in results if r.kind in ("rom", "stepwise")

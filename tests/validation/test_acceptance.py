@@ -163,3 +163,18 @@ def test_the_shipped_stepwise_study_is_read_as_a_result():
     assert [r.kind for r in results] == ["stepwise"]
     rom = _rows(acceptance_rows(results), "step-wise rom")[0]
     assert rom.model_text.endswith("%)") and rom.passed is not None
+
+
+def test_a_rom_run_of_every_direction_is_preferred_to_the_stepwise_one(tmp_path):
+    """Yamamoto's left and right come from one run: a stepwise run tabulates one side only."""
+    stepwise = _stepwise(tmp_path / "s", 1.0)
+    rom = tmp_path / "rom"
+    _write_rom(rom, [("L4-L5", d, "intact", m, r, None)
+                     for d in ("flexion", "extension", "lateral_bending_left",
+                               "lateral_bending_right", "axial_rotation_left",
+                               "axial_rotation_right")
+                     for m, r in ((0.0, 0.0), (10.0, 5.0))])
+    result = Result("rom", rom, {"segment": "L4-S1", "stage": "intact", "rom_deg": {}})
+    for order in ([stepwise, result], [result, stepwise]):
+        rows = _rows(acceptance_rows(order), "ROM intact L4-L5")
+        assert len(rows) == 6 and all(r.model == 5.0 and r.origin == result.name for r in rows)
