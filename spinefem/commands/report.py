@@ -85,11 +85,11 @@ def run(args: argparse.Namespace) -> int:
         from rich.table import Table
 
         table = Table(title="spinefem: model against experiment")
-        for col in ("quantity", "case", "model", "experiment", "tolerance", "verdict"):
+        for col in ("group", "quantity", "case", "model", "experiment", "tolerance", "verdict"):
             table.add_column(col)
         for row in content.rows:
             cells = row.cells()
-            table.add_row(cells[0], cells[1], cells[2], cells[3], cells[5],
+            table.add_row(row.group, cells[0], cells[1], cells[2], cells[3], cells[5],
                           cells[6].strip("*"))
         Console(width=150).print(table)
     return 0

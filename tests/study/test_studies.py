@@ -24,7 +24,7 @@ import spinefem  # noqa: F401  (orders the FEniCSx stack)
 from spinefem.cli import main
 from spinefem.commands.ligaments import ligament_curves
 from spinefem.config import load_config
-from spinefem.validation.acceptance import acceptance_rows
+from spinefem.validation.acceptance import USER, acceptance_rows
 from spinefem.validation.results import Result, read_rom_csv
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -256,7 +256,7 @@ def test_user_experiments_add_rows_and_are_drawn(tmp_path):
                     "level,direction,moment_Nm,rotation_deg\n"
                     "L5-S1,flexion,1,0.5\nL5-S1,flexion,10,9.0\nL5-S1,flexion,5,6.0\n")
     points = load_rom_csv(data, stage="intact")
-    rows = [r for r in acceptance_rows([result], points) if "L5-S1" in r.quantity]
+    rows = [r for r in acceptance_rows([result], points) if r.group == USER]
     assert [r.case for r in rows] == ["flexion at 10 N m", "flexion at 5 N m"]  # 1 N*m left out
     assert all("prediction" in r.quantity for r in rows)
     ten, five = rows
