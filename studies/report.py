@@ -5,9 +5,10 @@
 ``spinefem report`` with the options given (``--config FILE``, ``--force``, ``--from D``
 (repeatable), ``--run``, ``--run-stepwise``, ``--refine K``, ``--no-stress``, ...; see
 ``spinefem report --help``): reads the given study directories, with --run runs the missing
-ones (intact and disc-alone L4-L5 ROM, 2000 N compression, ligament curves) into DIR/runs/,
-adds the mid-height stress sections and writes DIR/report.md, DIR/report.json and
-DIR/figures/.
+ones (intact L4-S1 ROM without and with a 100 N preload, disc-alone L4-L5 ROM, 2000 N
+compression, ligament curves; --run-stepwise the step-wise protocol) into DIR/runs/, adds the
+mid-height stress sections and writes DIR/report.md (the targets the calibration must meet and
+the predictions against other published data), DIR/report.json and DIR/figures/.
 """
 
 from __future__ import annotations
