@@ -29,8 +29,6 @@ log = logging.getLogger(__name__)
 
 __all__ = ["DiscCase", "DiscResponseStudy"]
 
-_IDP_NOTE = NOT_SHIPPED["idp"]
-
 #: The one-sided bulge sectors written to disc_response.csv, in order.
 _CSV_SECTORS = tuple(s for s, regs in BULGE_SECTORS.items() if len(regs) == 1)
 
@@ -353,7 +351,8 @@ class DiscResponseStudy(Study):
                       for lv in levels}
             heuer = self._heuer_pressure(levels)
             plot_peak_bars(values, self.directions, "intradiscal pressure (MPa)",
-                           f"{self.segment} segment, {self.moment_Nm:g} N*m", _IDP_NOTE, target,
+                           f"{self.segment} segment, {self.moment_Nm:g} N*m", NOT_SHIPPED["idp"],
+                           target,
                            unloaded=self.summary["unloaded_idp_MPa"], experiment=heuer,
                            experiment_label=f"{source_of(HEUER_IDP)}, median")
             return

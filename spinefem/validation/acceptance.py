@@ -207,8 +207,8 @@ def _l5s1_rows(results: Sequence[Result]) -> list[AcceptanceRow]:
             f"{tol} ({p.rotation_deg - L5S1_SDS * p.sd_deg:.2f}-"
             f"{p.rotation_deg + L5S1_SDS * p.sd_deg:.2f} deg)", ok, source_of(p.study), "deg",
             origin))
+    curves = curves_of(results, "intact", level, 0.0)
     for direction, points in guan.items():
-        curves = curves_of(results, "intact", level, 0.0)
         worst, origin, within, run = 0.0, "", 0, 0
         for p in points:
             model, name = model_rotation(curves, direction, p.moment_Nm)

@@ -64,13 +64,11 @@ def run_missing(config: Any, out: Path, results: list[Result], directions: Seque
 
     # the intact segment without a preload (L4-L5 against Heuer and Yamamoto, L5-S1 against
     # Guan, the ligaments of both levels), with Panjabi's 100 N preload, and the disc alone
-    runs_needed = [("intact", "L4-S1", 0.0, "rom_intact_L4-S1"),
-                   ("intact", "L4-S1", 100.0, "rom_intact_L4-S1_preload100"),
-                   ("disc", LEVEL, 0.0, "rom_disc_L4-L5")]
-    for stage, segment, preload, name in runs_needed:
-        levels = LEVELS if segment == "L4-S1" else (LEVEL,)
-        if preload:
-            levels = (LEVELS[1],)
+    # (stage, segment, preload, the levels compared, directory)
+    runs_needed = [("intact", "L4-S1", 0.0, LEVELS, "rom_intact_L4-S1"),
+                   ("intact", "L4-S1", 100.0, (LEVELS[1],), "rom_intact_L4-S1_preload100"),
+                   ("disc", LEVEL, 0.0, (LEVEL,), "rom_disc_L4-L5")]
+    for stage, segment, preload, levels, name in runs_needed:
         if all(have(stage, lv, preload) for lv in levels):
             continue
         log.info("report: running the %s %s range of motion%s", stage, segment,

@@ -48,10 +48,13 @@ def _stepwise(path: Path, scale: float) -> Result:
                                      "rom_deg": {}, "directions": list(HEUER_DIRECTIONS)})
 
 
-def _l5s1(path: Path, preload_N: float, shift_sd: float) -> Result:
-    """An intact L4-S1 rom result whose L5-S1 curves pass through the data of ``preload_N``,
-    shifted by ``shift_sd`` SDs (towards more motion)."""
-    points = [p for p in l5s1_rom() if p.preload_N == preload_N]
+def _l5s1(path: Path, preload_N: float, shift_sd: float,
+          data_preload_N: float | None = None) -> Result:
+    """An intact L4-S1 rom result run with ``preload_N`` whose L5-S1 curves pass through the
+    data tested with ``data_preload_N`` (default the same), shifted by ``shift_sd`` SDs
+    (towards more motion)."""
+    data = preload_N if data_preload_N is None else data_preload_N
+    points = [p for p in l5s1_rom() if p.preload_N == data]
     rows = [("L5-S1", d, "intact", 0.0, 0.0, None) for d in {p.direction for p in points}]
     rows += [("L5-S1", p.direction, "intact", p.moment_Nm,
               p.rotation_deg + shift_sd * p.sd_deg, None) for p in points]
@@ -91,8 +94,8 @@ def test_panjabi_rows_need_a_run_with_their_preload(tmp_path):
     far = _l5s1(tmp_path / "p100far", 100.0, 1.2)
     assert all(r.passed is False for r in _rows(acceptance_rows([far]),
                                                  "ROM intact L5-S1, 100 N preload"))
-    # the same curves without the preload are not compared with Panjabi's points
-    unloaded = _l5s1(tmp_path / "p0", 0.0, 0.5)
+    # the same curves from a run without the preload are not compared with Panjabi's points
+    unloaded = _l5s1(tmp_path / "p0", 0.0, 0.5, data_preload_N=100.0)
     rows = _rows(acceptance_rows([unloaded]), "ROM intact L5-S1, 100 N preload")
     assert all(r.model is None and r.passed is None for r in rows)
 
