@@ -1,12 +1,14 @@
 """Mesh refinement of the sector fibre measures: the largest cell value against the 95 % quantile.
 
     mpirun -n 2 .venv/bin/python benchmarks/refinement.py --out DIR [--refines 1,2]
-        [--radial-height 4,8,12] [--force-N 2000] [--segment L4-L5] [--config FILE]
+        [--radial-height 4,8,12] [--force-N 2000] [--segment L4-L5] [--stage intact]
+        [--config FILE]
 
 For each refinement (``--refines``: ``mesh.refine``, every division multiplied; or
 ``--radial-height``: the annulus radial and the disc height divisions both set to each value,
 the circumferential, nucleus and endplate divisions kept, so the cells shrink in the plane of
-the outer rim and the endplate corner, where the peaks sit), the intact segment is swollen
+the outer rim and the endplate corner, where the peaks sit), the segment (``--stage``, default
+intact; ``disc`` leaves out the posterior elements) is swollen
 and compressed by a follower load (marks every tenth of ``--force-N``), then measured: per
 level and annulus sector the largest cell fibre stretch and fibre stress and their 95 % volume
 quantiles (:mod:`spinefem.measures.sectors`), the nucleus pressure and the outer-annulus
@@ -31,7 +33,7 @@ QUANTITIES = ("fibre_stretch", "fibre_stretch_p95", "fibre_stress_MPa", "fibre_s
 
 
 def run_one(config: Any, segment: str, refine: int, force_N: float,
-            label: str) -> dict[str, Any]:
+            label: str, stage: str = "intact") -> dict[str, Any]:
     """Swell, compress, measure one refinement (collective on COMM_WORLD)."""
     from mpi4py import MPI
 
@@ -40,7 +42,7 @@ def run_one(config: Any, segment: str, refine: int, force_N: float,
     from spinefem.segment import Segment
 
     start = time.perf_counter()
-    seg = Segment(config, segment=segment, stage="intact", comm=MPI.COMM_WORLD, refine=refine)
+    seg = Segment(config, segment=segment, stage=stage, comm=MPI.COMM_WORLD, refine=refine)
     meas = DiscMeasures(seg)
     sectors = SectorFields(seg)
     seg.swell()
@@ -88,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="radial = height divisions to run at refine 1 (replaces --refines)")
     ap.add_argument("--force-N", type=float, default=2000.0)
     ap.add_argument("--segment", default="L4-L5")
+    ap.add_argument("--stage", default="intact",
+                    help="the stage compressed (default intact; disc: no posterior elements)")
     ap.add_argument("--config", default=None)
     args = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
@@ -104,19 +108,20 @@ def main(argv: list[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
     results: list[dict[str, Any]] = []
     for label, cfg, refine in runs:
-        res = run_one(cfg, args.segment, refine, args.force_N, label)
+        res = run_one(cfg, args.segment, refine, args.force_N, label, args.stage)
         res["provenance"] = provenance(cfg, mesh={"dofs": res["dofs"], "refine": refine,
                                                   "divisions": res["divisions"]})
         results.append(res)
         if comm.rank == 0:
             atomic_write_json(args.out / "refinement.json",
-                              {"segment": args.segment, "force_N": args.force_N,
+                              {"segment": args.segment, "stage": args.stage,
+                               "force_N": args.force_N,
                                "results": results})
             print(f"{label}: {res['dofs']} dofs, {res['seconds']:.0f} s", flush=True)
     header, rows = table(results)
     if comm.rank == 0:
         atomic_write_csv(args.out / "refinement.csv", header, rows, comments=[
-            f"benchmarks/refinement.py: {args.segment} intact, {args.force_N:g} N follower "
+            f"benchmarks/refinement.py: {args.segment} {args.stage}, {args.force_N:g} N follower "
             "compression after swelling; fibre_stretch (-) and fibre_stress_MPa per sector: "
             "largest cell value and 95 % volume quantile (_p95); change in % of the finer "
             "value (stretches as strains, stretch - 1); provenance in refinement.json"])
