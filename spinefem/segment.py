@@ -22,8 +22,9 @@ level's own frame, measured from the neutral (swollen) position of the segment.
 Load protocols (:mod:`spinefem.loading`; every ramp starts from the current equilibrium, the
 caudal-most vertebra is fixed):
 
-- :meth:`Segment.swell`: the swelling pre-step, dT ramped 0 -> dT, all other bodies free; its
-  equilibrium is the neutral position;
+- :meth:`Segment.swell`: the swelling pre-step, dT ramped 0 -> dT with the ligament
+  pre-tensions (negative slacks), all other bodies free; its equilibrium is the neutral
+  position;
 - :meth:`Segment.moment`: a pure moment about a test-frame axis on the loaded vertebra, its other
   dofs and the intermediate vertebrae free. A disc is very soft about its reference state (slack
   fibres, the neutral zone), where Newton under a prescribed moment overshoots; so the path to
@@ -314,6 +315,23 @@ class Segment:
                           for lig in self.ligaments]
         self.facet_joints = self._make_facets()
         self.coupling.elements = [*self.ligaments, *self.facet_joints, *self.followers]
+
+    def set_pretension(self, fraction: float) -> None:
+        """Scale every ligament pre-tension (negative slack) by ``fraction`` in [0, 1].
+
+        1 is the configuration's laws. The swelling pre-step ramps it with the swelling so
+        that the unloaded start is in equilibrium (:func:`spinefem.loading.swelling.swell`).
+        """
+        self.ligaments = [lig.with_law(self.config.ligaments.law(lig.name, lig.level,
+                                                                 pretension=fraction))
+                          for lig in self.ligaments]
+        self.coupling.elements = [*self.ligaments, *self.facet_joints, *self.followers]
+
+    @property
+    def pretensioned(self) -> bool:
+        """Whether a ligament of this stage starts in tension (a negative slack)."""
+        return any(getattr(self.config.ligaments, f"slack_{lig.name}", 0.0) < 0.0
+                   for lig in self.ligaments)
 
     # ------------------------------------------------------------------ measurements
     @property

@@ -2,7 +2,10 @@
 
 The nucleus is pre-stressed by an isotropic swelling stretch g = 1 + alpha dT (a thermal
 analogue, dT in degC; :mod:`spinefem.forms.mixed`); the equilibrium it reaches with no external
-load is the neutral position the level rotations are measured from.
+load is the neutral position the level rotations are measured from. The ligament pre-tensions
+(negative slacks, e.g. the ligamentum flavum's) ramp with the swelling: in the reference
+configuration they are unbalanced, and applied at once on a soft, unswollen disc their first
+Newton step inverts cells on fine meshes. The equilibrium at the end is the same.
 """
 
 from __future__ import annotations
@@ -31,11 +34,21 @@ def swell(seg: Segment, dT: float | None = None,
     free_all(seg)
     swelling = seg.formulation.swelling
 
+    pretensioned = seg.pretensioned
+
     def apply(lam: float) -> None:
         # dolfinx annotates the Constant.value setter with an array; it takes a scalar
         swelling.value = lam * dT  # type: ignore[assignment]
+        if pretensioned:
+            seg.set_pretension(lam)
 
-    states = ramp(seg, "swelling", apply, [1.0], dT, callback,
-                  initial_increment=seg.config.swelling.increment)
+    if pretensioned:
+        seg.set_pretension(0.0)
+    try:
+        states = ramp(seg, "swelling", apply, [1.0], dT, callback,
+                      initial_increment=seg.config.swelling.increment)
+    finally:
+        if pretensioned:
+            seg.set_pretension(1.0)
     seg.set_neutral()
     return states

@@ -528,8 +528,15 @@ class LigamentOptions:
     def __post_init__(self) -> None:
         validate(self)
 
-    def law(self, ligament: str, level: str) -> LigamentLaw:
-        """The (scaled) law of ``ligament`` at ``level`` from the chosen data set."""
+    def law(self, ligament: str, level: str, pretension: float = 1.0) -> LigamentLaw:
+        """The (scaled) law of ``ligament`` at ``level`` from the chosen data set.
+
+        ``pretension`` in [0, 1] scales a negative slack (a pre-tension) only: the swelling
+        pre-step ramps the pre-tensions with the swelling from an unloaded start
+        (:func:`spinefem.loading.swelling.swell`); 1 is the configured law.
+        """
+        if not 0.0 <= pretension <= 1.0:
+            raise ValueError(f"pretension = {pretension!r} must be in [0, 1]")
         if ligament not in LIGAMENT_NAMES:
             raise InputError(f"ligament {ligament!r} unknown; expected one of {LIGAMENT_NAMES}")
         law = default_law(ligament, level, self.dataset)
@@ -540,6 +547,8 @@ class LigamentOptions:
             law = dataclasses.replace(
                 law, reference_strain=self.reference_strain_scale_CL * law.reference_strain)
         slack = getattr(self, f"slack_{ligament}", 0.0)
+        if slack < 0.0 and pretension != 1.0:
+            slack *= pretension
         if slack:
             if self.dataset != "pintar1992_curves":
                 raise InputError(f"ligaments.slack_{ligament} = {slack!r}: only the laws of "
