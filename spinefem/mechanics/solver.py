@@ -81,6 +81,7 @@ import math
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -277,6 +278,25 @@ class _ReducedOperator:
             self.coupling.apply_jacobian(x, y)
 
 
+def _weak(method: Callable[..., Any]) -> Callable[..., Any]:
+    """``method`` for a PETSc callback, holding its object weakly.
+
+    PETSc keeps a callback in the C object, out of sight of Python's garbage collector: a bound
+    method there holds the solver, and through it the SNES with its matrices and factors, in a
+    cycle that is never collected (a population sample or a calibration evaluation built a
+    model and never freed it: about 0.35 GB each on the default mesh).
+    """
+    ref = weakref.WeakMethod(method)
+
+    def call(*args: Any) -> Any:
+        bound = ref()
+        if bound is None:
+            raise RuntimeError("the NewtonSolver of this PETSc callback no longer exists")
+        return bound(*args)
+
+    return call
+
+
 class NewtonSolver:
     """PETSc SNES Newton solver with adaptive load stepping on a rigid coupling.
 
@@ -301,14 +321,14 @@ class NewtonSolver:
         snes = PETSc.SNES().create(self.comm)
         snes.setOptionsPrefix(options_prefix)
         snes.setType("newtonls")
-        snes.setFunction(self._function, self._r)
-        snes.setJacobian(self._jacobian, Kr, Kr)
+        snes.setFunction(_weak(self._function), self._r)
+        snes.setJacobian(_weak(self._jacobian), Kr, Kr)
         snes.getLineSearch().setType(p.line_search)
         # stol = 0: PETSc's newtonls reports CONVERGED_SNORM_RELATIVE when a line search fails
         # with a tiny (or never computed, e.g. NaN residual) step norm; here only the residual
         # decides (see _test and solve_increment)
         snes.setTolerances(max_it=p.max_iterations, stol=0.0)
-        snes.setConvergenceTest(self._test)
+        snes.setConvergenceTest(_weak(self._test))
         ksp = snes.getKSP()
         pc = ksp.getPC()
         self._ldlt: SymmetricFactorPreconditioner | None = None
@@ -345,7 +365,7 @@ class NewtonSolver:
                 A = PETSc.Mat().createPython((n, n), self._operator, comm=self.comm)
                 A.setUp()
                 self._A = A
-            snes.setJacobian(self._jacobian, A if self._shell else Kr, self._Kp)
+            snes.setJacobian(_weak(self._jacobian), A if self._shell else Kr, self._Kp)
             self._krylov_on(snes, ksp)
         else:
             ksp.setType("preonly")

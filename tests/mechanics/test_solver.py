@@ -342,3 +342,22 @@ def test_out_of_core_files_are_removed_when_the_process_ends(tmp_path):
                          check=True)
     assert int(out.stdout.split()[-1]) > 0  # the factors were on disk
     assert not list(tmp_path.iterdir())
+
+
+def test_a_dropped_solver_is_collected_with_its_snes(comm):
+    """PETSc keeps the SNES callbacks in the C object, where the garbage collector cannot see a
+    cycle: they must not hold the solver, or every model built in a process stays in memory."""
+    import gc
+    import weakref
+
+    w, F, J, _, b = three_bodies(comm, n=(3, 3, 2))
+    b["S1"].fix()
+    b["L5"].free()
+    b["L4"].free()
+    c = RigidCoupling(w, F, J, list(b.values()))
+    solver = NewtonSolver(c, SolverParameters(initial_increment=0.5, max_increment=0.5))
+    solver.solve_path(lambda lam: b["L4"].prescribe("uz", -0.05 * lam))
+    alive = weakref.ref(solver)
+    del solver
+    gc.collect()
+    assert alive() is None
