@@ -4,8 +4,9 @@ The nucleus is pre-stressed by an isotropic swelling stretch g = 1 + alpha dT (a
 analogue, dT in degC; :mod:`spinefem.forms.mixed`); the equilibrium it reaches with no external
 load is the neutral position the level rotations are measured from. The ligament pre-tensions
 (negative slacks, e.g. the ligamentum flavum's) ramp with the swelling: in the reference
-configuration they are unbalanced, and applied at once on a soft, unswollen disc their first
-Newton step inverts cells on fine meshes. The equilibrium at the end is the same.
+configuration they are unbalanced, and applied at once on the soft, unswollen disc their first
+Newton step can invert cells (the intact segment on the default mesh then failed to swell).
+The equilibrium at the end is the same.
 """
 
 from __future__ import annotations
