@@ -314,7 +314,7 @@ class Segment:
         self.ligaments = [lig.with_law(config.ligaments.law(lig.name, lig.level))
                           for lig in self.ligaments]
         self.facet_joints = self._make_facets()
-        self.coupling.elements = [*self.ligaments, *self.facet_joints, *self.followers]
+        self._point_elements_changed()
 
     def set_pretension(self, fraction: float) -> None:
         """Scale every ligament pre-tension (negative slack) by ``fraction`` in [0, 1].
@@ -325,6 +325,10 @@ class Segment:
         self.ligaments = [lig.with_law(self.config.ligaments.law(lig.name, lig.level,
                                                                  pretension=fraction))
                           for lig in self.ligaments]
+        self._point_elements_changed()
+
+    def _point_elements_changed(self) -> None:
+        """Give the coupling the current ligaments, facet joints and followers."""
         self.coupling.elements = [*self.ligaments, *self.facet_joints, *self.followers]
 
     @property

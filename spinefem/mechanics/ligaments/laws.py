@@ -547,7 +547,7 @@ class LigamentOptions:
             law = dataclasses.replace(
                 law, reference_strain=self.reference_strain_scale_CL * law.reference_strain)
         slack = getattr(self, f"slack_{ligament}", 0.0)
-        if slack < 0.0 and pretension != 1.0:
+        if slack < 0.0:
             slack *= pretension
         if slack:
             if self.dataset != "pintar1992_curves":
