@@ -93,12 +93,19 @@ class EvaluationStore:
         return rec
 
     def save(self, key: str, record: dict[str, Any]) -> None:
-        """Write ``record`` as the evaluation ``key`` (rank 0 writes; every rank marks it seen)."""
+        """Write ``record`` as the evaluation ``key``; collective.
+
+        Rank 0 writes; every rank returns once the file is there (or raises what the write
+        raised) and marks the key seen.
+        """
         from mpi4py import MPI
 
         from spinefem.io.outputs import atomic_write_json
+        from spinefem.study.runner import on_root
 
-        if MPI.COMM_WORLD.rank == 0:
+        def write() -> None:
             self.path(key).parent.mkdir(parents=True, exist_ok=True)
             atomic_write_json(self.path(key), record)
+
+        on_root(MPI.COMM_WORLD, write)
         self.seen.add(key)
