@@ -283,8 +283,8 @@ def _weak(method: Callable[..., Any]) -> Callable[..., Any]:
 
     PETSc keeps a callback in the C object, out of sight of Python's garbage collector: a bound
     method there holds the solver, and through it the SNES with its matrices and factors, in a
-    cycle that is never collected (a population sample or a calibration evaluation built a
-    model and never freed it: about 0.35 GB each on the default mesh).
+    cycle that is never collected: every model a process builds (population samples,
+    calibration evaluations) would stay in memory.
     """
     ref = weakref.WeakMethod(method)
 
