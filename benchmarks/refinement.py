@@ -2,17 +2,18 @@
 
     mpirun -n 2 .venv/bin/python benchmarks/refinement.py --out DIR [--refines 1,2]
         [--radial-height 4,8,12] [--force-N 2000] [--segment L4-L5] [--stage intact]
-        [--config FILE]
+        [--marks 10] [--config FILE] [--verbose]
 
 For each refinement (``--refines``: ``mesh.refine``, every division multiplied; or
 ``--radial-height``: the annulus radial and the disc height divisions both set to each value,
 the circumferential, nucleus and endplate divisions kept, so the cells shrink in the plane of
 the outer rim and the endplate corner, where the peaks sit), the segment (``--stage``, default
 intact; ``disc`` leaves out the posterior elements) is swollen
-and compressed by a follower load (marks every tenth of ``--force-N``), then measured: per
-level and annulus sector the largest cell fibre stretch and fibre stress and their 95 % volume
-quantiles (:mod:`spinefem.measures.sectors`), the nucleus pressure and the outer-annulus
-surface strain (:mod:`spinefem.measures.surface`). Prints a table and writes
+and compressed by a follower load (``--marks`` equal marks up to ``--force-N``), then measured: per
+level and annulus sector the largest cell fibre stretch and fibre stress, their 95 % volume
+quantiles (:mod:`spinefem.measures.sectors`) and the same quantiles over the cells of the middle
+80 % of the disc height (``_p95_mid``: the endplate corner left out), the nucleus pressure and
+the outer-annulus surface strain (:mod:`spinefem.measures.surface`). Prints a table and writes
 ``DIR/refinement.json`` (every number and the provenance of each refinement, rewritten after
 each, so a run stopped later keeps the finished ones) and ``DIR/refinement.csv``. The change
 from the coarsest to each finer mesh is printed in percent of the finer value.
@@ -29,11 +30,49 @@ from typing import Any
 
 import spinefem  # noqa: F401  (orders the FEniCSx stack before mpi4py and dolfinx)
 
-QUANTITIES = ("fibre_stretch", "fibre_stretch_p95", "fibre_stress_MPa", "fibre_stress_MPa_p95")
+QUANTITIES = ("fibre_stretch", "fibre_stretch_p95", "fibre_stretch_p95_mid",
+              "fibre_stress_MPa", "fibre_stress_MPa_p95", "fibre_stress_MPa_p95_mid")
+
+
+def mid_height_quantiles(seg: Any, sectors: Any) -> dict[str, dict[str, dict[str, float]]]:
+    """Per sector the 95 % volume quantiles of the cells away from the endplates (collective).
+
+    The cells whose centre lies in the middle 80 % of the soft disc height (the window of
+    :mod:`spinefem.measures.surface`, 10 % left out next to each bony endplate): the quantile
+    without the annulus-endplate corner, whose cells hold the sector's largest values.
+    """
+    import dolfinx
+    import numpy as np
+
+    from spinefem.measures.disc import level_geometries
+    from spinefem.measures.quantile import volume_quantiles
+    from spinefem.measures.sectors import QUANTILE
+    from spinefem.measures.surface import ENDPLATE_MARGIN, soft_fraction
+
+    mesh = seg.formulation.mesh
+    geos = level_geometries(seg)
+    values = sectors.cell_values()
+    columns = {"fibre_stretch_p95_mid": 0, "fibre_stress_MPa_p95_mid": 3}
+    samples = {}
+    for (lv, name), cells in sectors.cells.items():
+        geo = geos[lv]
+        t = float(seg.config.anatomy.disc(lv).endplate_thickness)
+        mid = dolfinx.mesh.compute_midpoints(mesh, 3, cells) if cells.size \
+            else np.zeros((0, 3))
+        s = soft_fraction(geo, geo.to_level(mid), t) if cells.size else np.zeros(0)
+        keep = (s >= ENDPLATE_MARGIN) & (s <= 1.0 - ENDPLATE_MARGIN)
+        for key, j in columns.items():
+            samples[(lv, name, key)] = (values[(lv, name)][keep, j],
+                                        sectors.volume[(lv, name)][keep])
+    quant = volume_quantiles(samples, QUANTILE, seg.comm)
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for (lv, name, key), v in quant.items():
+        out.setdefault(lv, {}).setdefault(name, {})[key] = float(v)
+    return out
 
 
 def run_one(config: Any, segment: str, refine: int, force_N: float,
-            label: str, stage: str = "intact") -> dict[str, Any]:
+            label: str, stage: str = "intact", marks: int = 10) -> dict[str, Any]:
     """Swell, compress, measure one refinement (collective on COMM_WORLD)."""
     from mpi4py import MPI
 
@@ -47,14 +86,19 @@ def run_one(config: Any, segment: str, refine: int, force_N: float,
     sectors = SectorFields(seg)
     seg.swell()
     ref = meas.snapshot()
-    states = seg.compression(force_N, follower=True, marks=[k / 10 for k in range(1, 11)])
+    states = seg.compression(force_N, follower=True,
+                             marks=[k / marks for k in range(1, marks + 1)])
+    measured = sectors.measure()
+    for lv, secs in mid_height_quantiles(seg, sectors).items():
+        for name, rec in secs.items():
+            measured[lv][name].update(rec)
     div = config.mesh.divisions.scaled(refine)
     return {"label": label, "refine": refine, "dofs": seg.dofs, "force_N": states[-1].load,
             "divisions": {"radial": div.radial, "height": div.height,
                           "circumferential": div.circumferential,
                           "nucleus_ring": div.nucleus_ring, "endplate": div.endplate},
             "idp_MPa": seg.nucleus_pressure(), "height_loss_mm": meas.height_loss_mm(ref),
-            "sectors": sectors.measure(),
+            "sectors": measured,
             "annulus_surface_strain_pct": meas.surface_strain_pct(ref),
             "seconds": time.perf_counter() - start}
 
@@ -92,9 +136,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--segment", default="L4-L5")
     ap.add_argument("--stage", default="intact",
                     help="the stage compressed (default intact; disc: no posterior elements)")
+    ap.add_argument("--marks", type=int, default=10,
+                    help="equal marks of the compression ramp (default 10; the model is "
+                         "elastic with no history, so fewer marks reach the same state with "
+                         "fewer increments on fine meshes)")
     ap.add_argument("--config", default=None)
+    ap.add_argument("--verbose", action="store_true",
+                    help="log every increment and Newton iteration (rank 0, stderr)")
     args = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
+    if args.verbose:
+        import logging
+
+        from spinefem.logs import setup_logging
+
+        setup_logging(logging.DEBUG)
     config = load_config(args.config)
     runs = []
     if args.radial_height:
@@ -108,14 +164,14 @@ def main(argv: list[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
     results: list[dict[str, Any]] = []
     for label, cfg, refine in runs:
-        res = run_one(cfg, args.segment, refine, args.force_N, label, args.stage)
+        res = run_one(cfg, args.segment, refine, args.force_N, label, args.stage, args.marks)
         res["provenance"] = provenance(cfg, mesh={"dofs": res["dofs"], "refine": refine,
                                                   "divisions": res["divisions"]})
         results.append(res)
         if comm.rank == 0:
             atomic_write_json(args.out / "refinement.json",
                               {"segment": args.segment, "stage": args.stage,
-                               "force_N": args.force_N,
+                               "force_N": args.force_N, "marks": args.marks,
                                "results": results})
             print(f"{label}: {res['dofs']} dofs, {res['seconds']:.0f} s", flush=True)
     header, rows = table(results)

@@ -33,7 +33,7 @@ from mpi4py import MPI
 
 import numpy as np
 
-__all__ = ["ENDPLATE_MARGIN", "SurfaceSnapshot", "SurfaceStrain"]
+__all__ = ["ENDPLATE_MARGIN", "SurfaceSnapshot", "SurfaceStrain", "soft_fraction"]
 
 #: the fraction of the disc height next to each endplate that is left out
 ENDPLATE_MARGIN = 0.1
@@ -56,7 +56,7 @@ class _Points:
     midpoints: np.ndarray  # (n, 3) reference coordinates (test frame)
 
 
-def _soft_fraction(geo: Any, local: np.ndarray, t: float) -> np.ndarray:
+def soft_fraction(geo: Any, local: np.ndarray, t: float) -> np.ndarray:
     """Height fraction within the soft disc, between the bony endplates of thickness t (mm).
 
     (z - z_caudal - t) / (z_cranial - z_caudal - 2 t) at level-frame points (n, 3): 0 where the
@@ -125,7 +125,7 @@ class SurfaceStrain:
                 else np.zeros((0, 4, 3))
             mid = corners.mean(axis=1)
             t = float(seg.config.anatomy.disc(lv).endplate_thickness)
-            s = _soft_fraction(geo, geo.to_level(mid), t) if facets.size else np.zeros(0)
+            s = soft_fraction(geo, geo.to_level(mid), t) if facets.size else np.zeros(0)
             keep = (s >= margin - 1e-9) & (s <= 1.0 - margin + 1e-9)
             facets, cells, corners, mid, s = (facets[keep], cells[keep], corners[keep],
                                               mid[keep], s[keep])
