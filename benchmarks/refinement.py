@@ -57,9 +57,8 @@ def mid_height_quantiles(seg: Any, sectors: Any) -> dict[str, dict[str, dict[str
     for (lv, name), cells in sectors.cells.items():
         geo = geos[lv]
         t = float(seg.config.anatomy.disc(lv).endplate_thickness)
-        mid = dolfinx.mesh.compute_midpoints(mesh, 3, cells) if cells.size \
-            else np.zeros((0, 3))
-        s = soft_fraction(geo, geo.to_level(mid), t) if cells.size else np.zeros(0)
+        s = soft_fraction(geo, geo.to_level(dolfinx.mesh.compute_midpoints(mesh, 3, cells)),
+                          t) if cells.size else np.zeros(0)
         keep = (s >= ENDPLATE_MARGIN) & (s <= 1.0 - ENDPLATE_MARGIN)
         for key, j in columns.items():
             samples[(lv, name, key)] = (values[(lv, name)][keep, j],
@@ -144,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--verbose", action="store_true",
                     help="log every increment and Newton iteration (rank 0, stderr)")
     args = ap.parse_args(argv)
+    if args.marks < 1:
+        ap.error(f"--marks {args.marks}: give at least 1 mark")
     comm = MPI.COMM_WORLD
     if args.verbose:
         import logging
