@@ -34,8 +34,11 @@ QUANTITIES = ("fibre_stretch", "fibre_stretch_p95", "fibre_stretch_p95_mid",
               "fibre_stress_MPa", "fibre_stress_MPa_p95", "fibre_stress_MPa_p95_mid")
 
 
-def mid_height_quantiles(seg: Any, sectors: Any) -> dict[str, dict[str, dict[str, float]]]:
+def mid_height_quantiles(seg: Any, sectors: Any, values: dict[Any, Any]
+                         ) -> dict[str, dict[str, dict[str, float]]]:
     """Per sector the 95 % volume quantiles of the cells away from the endplates (collective).
+
+    ``values``: ``sectors.cell_values()`` of the current state.
 
     The cells whose centre lies in the middle 80 % of the soft disc height (the window of
     :mod:`spinefem.measures.surface`, 10 % left out next to each bony endplate): the quantile
@@ -51,7 +54,6 @@ def mid_height_quantiles(seg: Any, sectors: Any) -> dict[str, dict[str, dict[str
 
     mesh = seg.formulation.mesh
     geos = level_geometries(seg)
-    values = sectors.cell_values()
     columns = {"fibre_stretch_p95_mid": 0, "fibre_stress_MPa_p95_mid": 3}
     samples = {}
     for (lv, name), cells in sectors.cells.items():
@@ -87,8 +89,9 @@ def run_one(config: Any, segment: str, refine: int, force_N: float,
     ref = meas.snapshot()
     states = seg.compression(force_N, follower=True,
                              marks=[k / marks for k in range(1, marks + 1)])
-    measured = sectors.measure()
-    for lv, secs in mid_height_quantiles(seg, sectors).items():
+    values = sectors.cell_values()
+    measured = sectors.measure(values)
+    for lv, secs in mid_height_quantiles(seg, sectors, values).items():
         for name, rec in secs.items():
             measured[lv][name].update(rec)
     div = config.mesh.divisions.scaled(refine)

@@ -123,10 +123,15 @@ class SectorFields:
                 ff[dofF[cells]].max(axis=1) if cells.size else np.zeros(0)])
         return out
 
-    def measure(self) -> dict[str, dict[str, dict[str, float]]]:
-        """Per level and sector: each quantity's largest value, its ``_p95`` and the peak's s."""
+    def measure(self, values: dict[tuple[str, str], np.ndarray] | None = None
+                ) -> dict[str, dict[str, dict[str, float]]]:
+        """Per level and sector: each quantity's largest value, its ``_p95`` and the peak's s.
+
+        ``values``: :meth:`cell_values` of the current state, where the caller has them already.
+        """
         comm = self.seg.comm
-        values = self.cell_values()
+        if values is None:
+            values = self.cell_values()
         keys = sorted(self.cells)
         local = np.full((len(keys), len(QUANTITIES)), -np.inf)
         for i, key in enumerate(keys):
