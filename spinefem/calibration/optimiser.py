@@ -19,8 +19,9 @@ returned). Each evaluation is the forward model (:mod:`.forward`) and the object
 
 Coarse to fine (:attr:`Calibration.fine`, output space mapping): after the fit of a stage on a
 coarse configuration, its best point is evaluated on the fine one; the differences fine - coarse
-of every model value are added to the coarse model and the fit repeated from that point, so many
-fine evaluations in all (:attr:`Calibration.refine`).
+of every model value are added to the coarse model and the fit repeated from that point, at
+most :attr:`Calibration.refine` fine evaluations in all (fewer when the corrected coarse model
+has no better point than the last fine one).
 
 Parallel: the cases of one parameter vector run at the same time on the rank groups; every rank
 runs the optimiser identically.
@@ -246,8 +247,9 @@ class Calibration:
         With :attr:`fine` (coarse to fine, output space mapping): after the fit on this
         (coarse) configuration, the best point is evaluated on ``fine_config``; the differences
         fine - coarse of every model value are added to the coarse model and the fit repeated
-        from that point (half the budget), :attr:`refine` fine evaluations in all. The stage
-        result of :attr:`fine` holds the best fine evaluation.
+        from that point (half the budget, at least twice the simplex), at most :attr:`refine`
+        fine evaluations in all (the mapping stops when the refit finds no better point). The
+        stage result of :attr:`fine` holds the best fine evaluation.
         """
         from spinefem.config import config_to_dict
 
@@ -305,12 +307,22 @@ class Calibration:
                 rec_f["residuals"], rec_c["residuals"], strict=True)]
             log.info("stage %s: space mapping offsets (fine - coarse): %s", stage,
                      " ".join(f"{o:+.3g}" for o in self.offsets[stage]))
-            hist, _ = self._minimize(stage, config, params, x, max(self.budget // 2, 2), 0.05)
-            x = min(hist, key=lambda h: h[0])[1]
+            # the refit gets past its initial simplex (n + 1 points) however small the budget
+            budget = max(self.budget // 2, 2 * (len(params) + 1))
+            hist, _ = self._minimize(stage, config, params, x, budget, 0.05)
+            f_start = hist[0][0]  # the corrected coarse model at x equals the fine value there
+            f_refit, x_refit, _ = min(hist, key=lambda h: h[0])
+            if not f_refit < f_start:
+                # no better point: a next fine evaluation would repeat this one (x only
+                # round-tripped through the unit cube), so the mapping has converged
+                log.info("stage %s: the corrected coarse model has no better point; space "
+                         "mapping stops after %d fine evaluations", stage, k + 1)
+                break
+            x = x_refit
         ff, fx, fkey = min(fine_hist, key=lambda h: h[0])
         fine.results.append(StageResult(
             stage, [p.name for p in params], list(x0), fx, fine_hist[0][0], ff, len(fine_hist),
-            fine.store.replayed - replayed_f, f"space mapping, {refine} fine evaluations",
+            fine.store.replayed - replayed_f, f"space mapping, {len(fine_hist)} fine evaluations",
             self.data[stage].sources(), best_key=fkey, initial_key=fine_hist[0][2]))
         self._fine_config = config_with(fine_config, params, fx)
         return fx

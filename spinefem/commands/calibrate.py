@@ -22,8 +22,9 @@ defaults; or --install-to FILE).
 Coarse to fine: --coarse FILE runs each stage's fit on that configuration first (e.g.
 tests/data/coarse.toml), then --full-evaluations K on the full configuration by output space
 mapping: the coarse optimum is evaluated on the full mesh, the coarse model is corrected by the
-differences (full - coarse) and refitted from there, and so on; the best full-mesh evaluation is
-the stage's result (and the start of the next stage).
+differences (full - coarse) and refitted from there, and so on, up to K full-mesh evaluations
+(fewer when the refit finds no better point); the best full-mesh evaluation is the stage's
+result (and the start of the next stage).
 """
 
 from __future__ import annotations
@@ -92,9 +93,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fit first on this configuration (a coarse mesh), then refine")
     parser.add_argument("--full-evaluations", "--refine", dest="refine", default="2",
                         metavar="K",
-                        help="with --coarse: evaluations per stage on the full configuration, "
-                             "K or STAGE=K,... (default 2; --refine is its old name: it is not "
-                             "a mesh refinement)")
+                        help="with --coarse: evaluations per stage on the full configuration "
+                             "(at most), K or STAGE=K,... (default 2; --refine is its old "
+                             "name: it is not a mesh refinement)")
     parser.add_argument("--resume", action="store_true",
                         help="continue in --out: stored evaluations are replayed")
     parser.add_argument("--install", action="store_true",

@@ -526,3 +526,51 @@ def test_a_mirrored_case_is_run_to_the_moments_of_the_side_it_stands_for():
     # 2.5 N*m on this disc (the objective extrapolates from there)
     assert res["ok"] and len(res["moment_Nm"]) >= 2
     assert max(res["rotation_deg"]) == pytest.approx(4.0, rel=1e-6)
+
+
+class _LinearModel(cal.Calibration):
+    """A calibration whose model of one ROM point is ``gain * x + shift`` (no FE solve)."""
+
+    gain = 10.0
+    shift = 0.0
+    calls = 0
+
+    def evaluate(self, stage, config, params, values):
+        model = self.gain * float(values[0]) + self.shift
+        offset = (self.offsets.get(stage) or [0.0])[0]
+        target = self.data[stage].rom[0].rotation_deg
+        type(self).calls += 1
+        return {"objective": (model + offset - target) ** 2, "key": f"{values[0]!r}",
+                "residuals": [{"model": model + offset}]}
+
+
+def _mapping(tmp_path, fine_shift: float, budget: int = 8):
+    from spinefem.io.experiments import RomPoint
+
+    class Coarse(_LinearModel):
+        calls = 0
+
+    class Fine(_LinearModel):
+        calls = 0
+        shift = fine_shift
+
+    data = {"ALL": cal.StageData("ALL", (RomPoint("L4-L5", "flexion", "ALL", 10.0, 10.0, "t"),))}
+    config = load_config(COARSE, calibrated=False)
+    fine = Fine(config, tmp_path / "fine", stages=["ALL"], data=dict(data), budget=budget)
+    coarse = Coarse(config, tmp_path / "coarse", stages=["ALL"], data=data, budget=budget,
+                    fine=fine, refine=3)
+    params = [p for p in coarse.parameters_of("ALL") if p.name == "ligaments.scale_ALL"]
+    coarse.fit_stage("ALL", config, params, fine_config=config)
+    return fine.results[0], Fine.calls
+
+
+def test_space_mapping_corrects_the_coarse_model_and_stops_when_it_cannot_improve(tmp_path):
+    # fine = coarse - 1 deg: the coarse optimum (x = 1) is 1 deg short on the fine model; the
+    # refit of the corrected coarse model moves towards x = 1.1 (the scale's bounds: 0.85-1.15)
+    moved, calls = _mapping(tmp_path / "a", fine_shift=-1.0)
+    assert moved.objective_best < 0.05 * moved.objective_initial
+    assert moved.best[0] > 1.08 and calls >= 2
+    # fine = coarse: the coarse optimum is the fine one; no second fine evaluation is made
+    same, calls = _mapping(tmp_path / "b", fine_shift=0.0)
+    assert calls == 1 and same.evaluations == 1
+    assert "1 fine evaluations" in same.stop
