@@ -189,6 +189,10 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        if self.solver.factor == "condensed" and self.mesh.element != "Q1P0":
+            raise InputError(f"solver.factor = \"condensed\" condenses cell pressures, which "
+                             f"mesh.element = \"{self.mesh.element}\" does not have; use "
+                             "mesh.element = \"Q1P0\" or solver.factor = \"lu\"")
         # each facet spring's gap (the anatomy's facet_gap plus its offset) must be >= 0
         for level in ("l4_l5", "l5_s1"):
             springs = getattr(self.facets, level)

@@ -69,6 +69,7 @@ def test_integer_accepted_for_float():
         ({"solver": {"rtol": "small"}}, "solver.rtol"),
         ({"mesh": {"element": "Q2"}}, "mesh.element"),
         ({"mesh": 3}, "mesh"),
+        ({"mesh": {"element": "P2P1"}, "solver": {"factor": "condensed"}}, "mesh.element"),
     ],
 )
 def test_bad_values_name_the_key(data, fragment):

@@ -177,6 +177,11 @@ class RigidCoupling:
         self.n_global = imap.size_global * bs
 
         U = _displacement_space(self.W, displacement)
+        d_index = (None if self.W.dofmap.index_map_bs == 3 else 0) if displacement == "auto" \
+            else displacement
+        #: the subspaces of W that are not the displacement (the pressure of a u-p space)
+        self._other_fields = [] if d_index is None else \
+            [i for i in range(self.W.num_sub_spaces) if i != d_index]
         gdim = self.W.mesh.geometry.dim
         if gdim != 3:
             raise InputError(f"rigid coupling needs a 3-D mesh, got gdim = {gdim}")
@@ -382,6 +387,24 @@ class RigidCoupling:
         beyond a smooth update (constraint rows replace equilibrium rows).
         """
         return tuple(int(r) for r in self._constrained_rows)
+
+    def field_rows(self) -> np.ndarray:
+        """The global rows of z owned here that are dofs of W's other fields (the pressure).
+
+        Sorted; empty for a pure displacement space. Every such dof is free (no body or
+        Dirichlet condition holds a pressure).
+        """
+        rows = []
+        for i in self._other_fields:
+            _, sub_map = self.W.sub(i).collapse()
+            dofs = np.asarray(sub_map)
+            dofs = dofs[dofs < self.n_owned]
+            pos = np.searchsorted(self.free_local, dofs)
+            keep = pos < self.n_free
+            keep[keep] = self.free_local[pos[keep]] == dofs[keep]
+            rows.append(pos[keep] + self.z_offset)
+        return np.sort(np.concatenate(rows)).astype(PETSc.IntType) if rows else \
+            np.zeros(0, dtype=PETSc.IntType)
 
     # ----------------------------------------------------------------------------- residual
     def _assemble_w_residual(self) -> np.ndarray:

@@ -32,7 +32,10 @@ factorisation at every iteration (``"every_iteration"``, preonly LU) to the Newt
 whichever strategy is chosen. ``factor = "ldlt"`` replaces the LU of K_r by the MUMPS LDL^T of its
 symmetric part with the constraints eliminated (:mod:`spinefem.mechanics.ldlt`), the preconditioner
 of GMRES on K_r in every strategy; half the factor storage, but on the segment slower to factorise
-than LU.
+than LU. ``factor = "condensed"`` condenses the cell pressures of the Q1/P0 element out of the
+preconditioner (perturbed where the material is incompressible) and factorises the displacement
+system by LDL^T (:mod:`spinefem.mechanics.condensed`): half the factor storage of LU with 1 x 1
+pivots.
 
 Convergence of Newton iteration k:
 
@@ -90,6 +93,7 @@ import numpy as np
 from dolfinx.common import Timer, timing
 
 from spinefem.errors import ConvergenceError, InputError
+from spinefem.mechanics.condensed import CondensedPreconditioner
 from spinefem.mechanics.coupling import RigidCoupling
 from spinefem.mechanics.ldlt import SymmetricFactorPreconditioner
 from spinefem.parameters import param, validate
@@ -139,12 +143,20 @@ class SolverParameters:
                         "(54648 unknowns, one rank) MUMPS LDL^T took half the flops and "
                         "half the factor storage of LU but 30 % longer to factorise "
                         "(2 x 2 pivots), its triangular solves 20 % less",
-                        choices=("lu", "ldlt"),
+                        choices=("lu", "ldlt", "condensed"),
                         doc="lu: MUMPS LU of the reduced tangent K_r; ldlt: MUMPS LDL^T of K_r "
                         "with its constrained rows and columns eliminated and its body block "
                         "symmetrised, exact for the constraints, as the preconditioner of "
                         "GMRES on K_r (MUMPS only; with every_iteration GMRES too, on a new "
-                        "factorisation each iteration)")
+                        "factorisation each iteration); condensed: the same LDL^T of the "
+                        "displacement system left when the cell pressures (Q1P0) are "
+                        "condensed out, the incompressible ones perturbed by condensed_gamma")
+    condensed_gamma: float = param(1e6, "-", "spinefem default: GMRES took 3 iterations on a "
+                                   "new factorisation of the intact L4-S1 (10 with 1e4, 54 "
+                                   "with 1e2)", bounds=(1.0, 1e12),
+                                   doc="condensed: the pressure block of the preconditioner is "
+                                   "C - s / gamma (s: the pressure Schur complement's diagonal "
+                                   "estimate); larger is closer to K_r")
     factorisation: str = param("when_slow", "-", "spinefem default: the LU factorisation was "
                                "~70 % of the wall time with one per Newton iteration; chord "
                                "made 17 % fewer factorisations and 23 % fewer tangents on B1 "
@@ -214,9 +226,9 @@ class SolverParameters:
         validate(self, "solver")
         if self.out_of_core and self.linear_solver != "mumps":
             raise InputError("solver.out_of_core = true needs solver.linear_solver = \"mumps\"")
-        if self.factor == "ldlt" and self.linear_solver != "mumps":
-            raise InputError("solver.factor = \"ldlt\" needs solver.linear_solver = \"mumps\"; "
-                             "set solver.factor = \"lu\" for superlu_dist")
+        if self.factor in ("ldlt", "condensed") and self.linear_solver != "mumps":
+            raise InputError(f"solver.factor = \"{self.factor}\" needs solver.linear_solver = "
+                             "\"mumps\"; set solver.factor = \"lu\" for superlu_dist")
         if self.min_increment > self.initial_increment:
             raise InputError(f"solver.min_increment = {self.min_increment} exceeds "
                              f"solver.initial_increment = {self.initial_increment}")
@@ -331,12 +343,22 @@ class NewtonSolver:
         snes.setConvergenceTest(_weak(self._test))
         ksp = snes.getKSP()
         pc = ksp.getPC()
-        self._ldlt: SymmetricFactorPreconditioner | None = None
+        self._ldlt: SymmetricFactorPreconditioner | CondensedPreconditioner | None = None
         if p.factor == "ldlt":
             self._ldlt = SymmetricFactorPreconditioner(
                 self.comm, lambda: coupling.constrained_rows,
                 (coupling.body_z0, coupling.n_body_dofs), options_prefix=options_prefix + "ldlt_",
                 out_of_core=p.out_of_core)
+        elif p.factor == "condensed":
+            pressures = coupling.field_rows()
+            if self.comm.allreduce(pressures.size, op=MPI.SUM) == 0:
+                raise InputError("solver.factor = \"condensed\" needs a displacement-pressure "
+                                 "space; use solver.factor = \"lu\" or \"ldlt\"")
+            self._ldlt = CondensedPreconditioner(
+                self.comm, pressures, lambda: coupling.constrained_rows,
+                (coupling.body_z0, coupling.n_body_dofs), gamma=p.condensed_gamma,
+                options_prefix=options_prefix + "condensed_", out_of_core=p.out_of_core)
+        if self._ldlt is not None:
             pc.setType("python")
             pc.setPythonContext(self._ldlt)
         else:
@@ -669,7 +691,7 @@ class NewtonSolver:
         reduced tangent) and of the Newton solves; and, when PETSc logging is on
         (``PETSc.Log.begin()``, or ``-log_view``), PETSc's LU symbolic and numeric factorisation
         and triangular solves, and the LDL^T (PETSc's Cholesky) factorisations of ``factor =
-        "ldlt"``.
+        "ldlt"`` and ``"condensed"``.
         """
         out = {}
         for n in _TIMERS:

@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import math
+
 from mpi4py import MPI
 
 import basix.ufl
@@ -95,7 +97,9 @@ def neo_hookean_mixed(msh, mu=0.5, kappa=50.0):
     Fd = ufl.Identity(3) + ufl.grad(u)
     J = ufl.det(Fd)
     I1 = ufl.tr(Fd.T * Fd)
-    psi = mu / 2 * (J ** (-2.0 / 3.0) * I1 - 3) + p * (J - 1) - p**2 / (2 * kappa)
+    psi = mu / 2 * (J ** (-2.0 / 3.0) * I1 - 3) + p * (J - 1)
+    if not math.isinf(kappa):  # kappa = inf: incompressible, J = 1 a constraint
+        psi = psi - p**2 / (2 * kappa)
     dx = ufl.dx(metadata={"quadrature_degree": 2})
     Pi = psi * dx
     F = ufl.derivative(Pi, w, ufl.TestFunction(W))
