@@ -71,6 +71,8 @@ class CondensedPreconditioner:
         self._Y: PETSc.Mat | None = None
         self._Z: PETSc.Mat | None = None
         self._Dinv: PETSc.Vec | None = None
+        self._tp: PETSc.Vec | None = None
+        self._tu: PETSc.Vec | None = None
         self.factor: PETSc.PC | None = None
         self._inner: SymmetricFactorPreconditioner | None = None
         self._u_of_z: Callable[[Sequence[int]], list[int]] | None = None
@@ -193,19 +195,21 @@ class CondensedPreconditioner:
         self._schur()
         if self.factor is None:
             self.factor = self._make_factor()
+            # work vectors of apply: a pressure vector and a displacement one
+            self._tp = self._blocks["Apu"].createVecLeft()
+            self._tu = self._blocks["Aup"].createVecLeft()
         self.factor.setUp()
 
     # ------------------------------------------------------------------ application
     def apply(self, pc: PETSc.PC, b: PETSc.Vec, x: PETSc.Vec) -> None:
         """Set x = M^{-1} b (see the module docstring)."""
-        if self.factor is None or self._Dinv is None:
+        if self.factor is None or self._Dinv is None or self._tp is None or self._tu is None:
             raise RuntimeError("the condensed factorisation is applied before its set-up")
         isu, isp = self._isu, self._isp
         Aup, Apu = self._blocks["Aup"], self._blocks["Apu"]
+        t, r = self._tp, self._tu
         bu, bp = b.getSubVector(isu), b.getSubVector(isp)
-        t = bp.duplicate()
         t.pointwiseMult(self._Dinv, bp)
-        r = bu.duplicate()
         Aup.mult(t, r)
         r.aypx(-1.0, bu)                     # b_u - K_up D^-1 b_p
         xu, xp = x.getSubVector(isu), x.getSubVector(isp)
@@ -217,8 +221,6 @@ class CondensedPreconditioner:
         x.restoreSubVector(isp, xp)
         b.restoreSubVector(isu, bu)
         b.restoreSubVector(isp, bp)
-        for v in (t, r):
-            v.destroy()
 
     def destroy(self, pc: PETSc.PC | None = None) -> None:
         """Free the factor (MUMPS deletes out-of-core factor files with it) and the blocks."""
@@ -226,11 +228,11 @@ class CondensedPreconditioner:
             self.factor.destroy()
         if self._inner is not None:
             self._inner.destroy()
-        for obj in (self.S, self._Y, self._Z, self._Dinv, self._isu, self._isp,
-                    *self._blocks.values()):
+        for obj in (self.S, self._Y, self._Z, self._Dinv, self._tp, self._tu, self._isu,
+                    self._isp, *self._blocks.values()):
             if obj is not None:
                 obj.destroy()
-        self.factor = self.S = self._Y = self._Z = self._Dinv = None
+        self.factor = self.S = self._Y = self._Z = self._Dinv = self._tp = self._tu = None
         self._inner = None
         self._blocks = {}
 
