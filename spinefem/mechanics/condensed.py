@@ -17,8 +17,8 @@ sum_j K_pu,ij^2 / |A_jj| an estimate of the pressure Schur complement's diagonal
     S = A - K_up D^{-1} K_pu    (displacements and body dofs only, the pattern of A).
 
 GMRES on K_r corrects the perturbation; gamma = 1e6 left it 3 iterations on the intact L4-S1
-with a fresh factorisation. S is factorised by MUMPS, LU or, with ``symmetric``, LDL^T of S with
-its constrained rows eliminated exactly and its body block symmetrised
+with a fresh factorisation. S is factorised by MUMPS LDL^T with its constrained rows eliminated
+exactly and its body block symmetrised
 (:class:`spinefem.mechanics.ldlt.SymmetricFactorPreconditioner`): S has no zero diagonals, so
 MUMPS pivots 1 x 1 and the factor holds half the entries of the LU of K_r. The converged Newton
 iterates are those of any other preconditioner: only the residual decides.
@@ -46,7 +46,6 @@ class CondensedPreconditioner:
         constrained_rows: the global rows of the constrained body dofs (every rank).
         body_rows: the global rows of all body dofs (first, count), all on one rank.
         gamma: the perturbation's inverse (relative to the pressure Schur diagonal).
-        symmetric: LDL^T of the symmetrised S (else LU of S).
         options_prefix: PETSc options prefix of the inner factorisation.
         out_of_core: MUMPS keeps its factors on disk (ICNTL(22) = 1).
 
@@ -54,14 +53,13 @@ class CondensedPreconditioner:
 
     def __init__(self, comm: MPI.Comm, pressure_rows: np.ndarray,
                  constrained_rows: Callable[[], Sequence[int]], body_rows: tuple[int, int],
-                 gamma: float = 1e6, symmetric: bool = True, options_prefix: str = "",
+                 gamma: float = 1e6, options_prefix: str = "",
                  out_of_core: bool = False) -> None:
         self.comm = comm
         self._p_rows = np.sort(np.asarray(pressure_rows, dtype=PETSc.IntType))
         self._constrained_rows = constrained_rows
         self._body_rows = body_rows
         self.gamma = float(gamma)
-        self.symmetric = symmetric
         self._prefix = options_prefix
         self._out_of_core = out_of_core
         self._isp: PETSc.IS | None = None
@@ -164,22 +162,14 @@ class CondensedPreconditioner:
         assert self.S is not None and self._u_of_z is not None
         f = PETSc.PC().create(self.comm)
         f.setOptionsPrefix(self._prefix)
-        if self.symmetric:
-            u_of_z = self._u_of_z
-            b0, nb = self._body_rows
-            ub0 = u_of_z([b0])[0]
-            self._inner = SymmetricFactorPreconditioner(
-                self.comm, lambda: u_of_z(list(self._constrained_rows())), (ub0, nb),
-                options_prefix=self._prefix + "sym_", out_of_core=self._out_of_core)
-            f.setType("python")
-            f.setPythonContext(self._inner)
-        else:
-            f.setType("lu")
-            f.setFactorSolverType("mumps")
+        u_of_z = self._u_of_z
+        b0, nb = self._body_rows
+        self._inner = SymmetricFactorPreconditioner(
+            self.comm, lambda: u_of_z(list(self._constrained_rows())), (u_of_z([b0])[0], nb),
+            options_prefix=self._prefix + "sym_", out_of_core=self._out_of_core)
+        f.setType("python")
+        f.setPythonContext(self._inner)
         f.setOperators(self.S, self.S)
-        if self._out_of_core and not self.symmetric:
-            f.setFactorSetUpSolverType()
-            f.getFactorMatrix().setMumpsIcntl(22, 1)
         f.setFromOptions()
         return f
 
