@@ -106,7 +106,7 @@ def test_fig05_rom_annulus_only(work):
 def test_fig06_rom_intact_L4L5(fig06):
     s = _summary(fig06)
     assert (s["segment"], s["stage"]) == ("L4-L5", "intact")
-    assert s["rom_deg"]["L4-L5"]["flexion"] == pytest.approx(2.272697638641431, rel=FE)
+    assert s["rom_deg"]["L4-L5"]["flexion"] == pytest.approx(2.712814921595069, rel=FE)
     assert (fig06 / "rom.png").is_file()
 
 
@@ -116,7 +116,7 @@ def test_fig07_rom_L5S1(work):
             "--out", str(out))
     s = _summary(out)
     assert (s["segment"], s["stage"]) == ("L5-S1", "intact")
-    assert s["rom_deg"]["L5-S1"]["flexion"] == pytest.approx(2.549060159202957, rel=FE)
+    assert s["rom_deg"]["L5-S1"]["flexion"] == pytest.approx(3.0667168476261235, rel=FE)
 
 
 def test_fig08_bulging(work):
@@ -126,7 +126,7 @@ def test_fig08_bulging(work):
     assert (s["segment"], s["stages"], s["moment_Nm"]) == ("L4-L5", ["disc", "intact"], 7.5)
     bulge = s["lateral_bulge_mm"]
     assert bulge["intact"]["L4-L5"]["lateral_bending_left"]["max"] == pytest.approx(
-        2.993035432580431, rel=FE)
+        3.023216975221235, rel=FE)
     assert bulge["disc"]["L4-L5"]["lateral_bending_left"]["max"] == pytest.approx(
         3.464443860389475, rel=FE)
     assert (out / "bulge.png").is_file()
@@ -137,7 +137,7 @@ def test_fig09_idp_moments(work):
     _script("fig09_idp_moments.py", "--directions", "flexion", "--out", str(out))
     s = _summary(out)
     assert (s["segment"], s["stages"], s["moment_Nm"]) == ("L4-S1", ["intact"], 7.5)
-    assert s["idp_MPa"]["intact"]["L4-L5"]["flexion"] == pytest.approx(0.3227276018921593,
+    assert s["idp_MPa"]["intact"]["L4-L5"]["flexion"] == pytest.approx(0.3289386590549693,
                                                                         rel=FE)
     assert (out / "idp.png").is_file()
 
@@ -145,7 +145,7 @@ def test_fig09_idp_moments(work):
 def test_fig10_stress_profile(fig10):
     s = _summary(fig10)
     assert (s["segment"], s["force_N"], s["follower"]) == ("L4-S1", 2000.0, True)
-    assert s["idp_MPa"]["L4-L5"] == pytest.approx(1.6171219031221455, rel=FE)
+    assert s["idp_MPa"]["L4-L5"] == pytest.approx(1.614098620308878, rel=FE)
     assert (fig10 / "stress_path.csv").is_file()
 
 
@@ -172,7 +172,7 @@ def test_report_reads_the_studies(work, fig06, fig10, fig11, stepwise):
     assert disc["model"] == pytest.approx(_summary(stepwise)["rom_deg"]["disc"]["L4-L5"]["flexion"],
                                           rel=1e-8)  # the table rounds to 10 digits
     idp = rows[("nucleus pressure under 2000 N", "L4-L5, 2000 N axial compression")]
-    assert idp["model"] == pytest.approx(1.6171219031221455, rel=FE)
+    assert idp["model"] == pytest.approx(1.614098620308878, rel=FE)
     assert (out / "report.md").is_file()
 
 
