@@ -115,6 +115,8 @@ class Calibration:
     matrix: bool = False
     norm: str = "mean"
     only: Sequence[str] = ()
+    #: name patterns of parameters of earlier stages fitted again at every stage run
+    also: Sequence[str] = ()
     pressure_weight: float = 1.0
     increments: int = 16
     resume: bool = False
@@ -146,6 +148,8 @@ class Calibration:
                 f"Pintar 1992 corridor, defined for ligaments.dataset = {CORRIDOR_DATASET!r} "
                 f"(the configuration has {self.config.ligaments.dataset!r}); set it in --config "
                 "or leave those stages out")
+        for s in self.stages:  # --also names parameters of earlier stages: checked up front
+            self._free_parameters(s)
         self.store = EvaluationStore(self.out)
         #: the model kept between evaluations; one for the coarse and the fine configuration,
         #: so that at most one model is alive
@@ -343,11 +347,39 @@ class Calibration:
 
     # -------------------------------------------------------------- all stages
     def _free_parameters(self, stage: str) -> list[Parameter]:
-        """The parameters of ``stage`` within :attr:`bounds`, restricted to :attr:`only`."""
+        """The parameters fitted at ``stage``: its own and the earlier ones :attr:`also` names.
+
+        Its own within :attr:`bounds` and restricted to :attr:`only`.
+        """
         own = [self.bounded(p) for p in self.parameters_of(stage)]
         if self.only:
             own = [p for p in own if any(fnmatch.fnmatch(p.name, pat) for pat in self.only)]
-        return own
+        return own + self._earlier_parameters(stage, {p.name for p in own})
+
+    def _earlier_parameters(self, stage: str, taken: set[str]) -> list[Parameter]:
+        """Parameters of the stages before ``stage`` matching :attr:`also`, fitted at ``stage``.
+
+        A structure's own stage fits it first; fitting one of its values again with a later
+        structure lets two that act together (the facet contact in extension and the LF's
+        pre-tension) share what the later stage's data ask of them. Every option's parameters
+        count (facet gaps, matrix and sector factors), each within its bounds.
+        """
+        if not self.also:
+            return []
+        earlier = CALIBRATION_STAGES[:list(CALIBRATION_STAGES).index(stage)]
+        out = []
+        for before in earlier:
+            for p in stage_parameters(before, sector_factors=True, facet_gaps=True, matrix=True):
+                if p.name not in taken and any(fnmatch.fnmatch(p.name, pat)
+                                               for pat in self.also):
+                    out.append(dataclasses.replace(self.bounded(p), stage=stage))
+                    taken.add(p.name)
+        for pat in self.also:
+            if not any(fnmatch.fnmatch(p.name, pat) for p in out):
+                raise InputError(f"--also {pat!r} names no parameter of the stages before "
+                                 f"{stage} (or one it already fits); name a parameter of an "
+                                 "earlier stage, e.g. facets.l4_l5.gap_offset_extension")
+        return out
 
     def _keep(self, stage: str, config: Any, own: list[Parameter]) -> None:
         """Record a stage without data: its parameters keep their starting values."""

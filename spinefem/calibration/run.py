@@ -82,7 +82,8 @@ def _coarse_to_fine(full: Any, coarse: str, from_defaults: bool, out: Path, budg
 def run_calibration(config_path: str | None, out: str | Path, stages: Sequence[str] = STAGES,
                     data: Sequence[tuple[str | None, str]] = (), shipped: bool = True,
                     pressures: bool = True, budget: int = 20, tol: float = 1e-3,
-                    only: Sequence[str] = (), carry: bool = True, sector_factors: bool = False,
+                    only: Sequence[str] = (), also: Sequence[str] = (), carry: bool = True,
+                    sector_factors: bool = False,
                     facet_gaps: bool = False, matrix: bool = False, one_side: bool = False,
                     min_moment_Nm: float = 0.0, norm: str = "mean",
                     pressure_weight: float = 1.0, increments: int = 16,
@@ -103,7 +104,7 @@ def run_calibration(config_path: str | None, out: str | Path, stages: Sequence[s
     extra = [p for stage, path in data for p in load_rom_csv(path, stage=stage)]
     full = load_config(config_path, calibrated=not from_defaults)
     common: dict[str, Any] = dict(
-        stages=stages, tol=tol, only=only, carry=carry, sector_factors=sector_factors,
+        stages=stages, tol=tol, only=only, also=also, carry=carry, sector_factors=sector_factors,
         facet_gaps=facet_gaps, matrix=matrix, norm=norm, one_side=one_side,
         pressure_weight=pressure_weight, increments=increments, resume=resume)
 

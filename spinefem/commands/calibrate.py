@@ -67,6 +67,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", default="",
                         help="comma-separated name patterns restricting the free parameters "
                              "(e.g. 'swelling.*,annulus.a1_scale'); the others keep their values")
+    parser.add_argument("--also", default="", metavar="PARAMS",
+                        help="comma-separated name patterns of parameters of earlier stages to "
+                             "fit again with each stage run (e.g. --stages LF --also "
+                             "facets.l4_l5.gap_offset_extension: the LF and the facet contact "
+                             "in extension together), each within its bounds")
     parser.add_argument("--no-carry", action="store_true",
                         help="parameters of stages without data keep their defaults (instead "
                              "of being varied at the next stage with data)")
@@ -128,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         config_path=args.config, out=args.out, stages=args.stages, data=args.data,
         shipped=not args.no_shipped, pressures=not args.no_pressure, budget=args.budget,
         tol=args.tol, only=[p for p in args.params.split(",") if p.strip()],
+        also=[p.strip() for p in args.also.split(",") if p.strip()],
         carry=not args.no_carry, sector_factors=args.sector_factors,
         facet_gaps=args.facet_gaps, matrix=args.matrix, min_moment_Nm=args.min_moment_Nm,
         norm=args.objective,

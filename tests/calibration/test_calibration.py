@@ -151,6 +151,26 @@ def test_facet_gaps_are_parameters_of_the_facet_stage_and_reach_the_spring_laws(
         cal.config_with(base, [dataclasses.replace(axial, lo=-5.0)], [-g0 - 0.1])
 
 
+def test_also_fits_a_parameter_of_an_earlier_stage_with_a_later_one(tmp_path):
+    def free(stage, also, only=()):
+        c = cal.Calibration(load_config(COARSE), tmp_path / "also", stages=[stage],
+                            also=also, only=only)
+        return c._free_parameters(stage)
+
+    lf = free("LF", ["facets.l4_l5.gap_offset_extension"])
+    assert [p.name for p in lf] == ["ligaments.scale_LF", "ligaments.slack_LF",
+                                    "facets.l4_l5.gap_offset_extension"]
+    gap = lf[-1]
+    assert gap.stage == "LF" and (gap.lo, gap.hi) == (-0.45, 0.5) and gap.unit == "mm"
+    assert [p.name for p in free("LF", ["facets.l4_l5.gap_offset_extension"],
+                                 only=["ligaments.slack_LF"])] == [
+        "ligaments.slack_LF", "facets.l4_l5.gap_offset_extension"]
+    assert [p.name for p in free("LF", [])] == ["ligaments.scale_LF", "ligaments.slack_LF"]
+    for later in ("ligaments.slack_SSL", "ligaments.slack_LF", "no.such.*"):
+        with pytest.raises(InputError, match="--also"):
+            free("LF", [later])
+
+
 def test_matrix_scales_are_parameters_of_the_annulus_stage():
     names = [p.name for p in cal.stage_parameters("annulus_only", matrix=True)]
     assert names == ["annulus.a1_scale", "annulus.a2_scale", "annulus.c1_scale",
