@@ -335,6 +335,21 @@ class Calibration:
         """The parameters of ``stage`` with this calibration's options (before --params)."""
         return stage_parameters(stage, self.sector_factors, self.facet_gaps, self.matrix)
 
+    def known_parameters(self) -> dict[str, Parameter]:
+        """Every parameter this calibration can fit, by name, within :attr:`bounds`.
+
+        Each stage's own (with this calibration's options) and those :attr:`also` names.
+        """
+        known = {p.name: self.bounded(p) for s in CALIBRATION_STAGES
+                 for p in self.parameters_of(s)}
+        if self.also:
+            for s in CALIBRATION_STAGES:
+                for p in stage_parameters(s, sector_factors=True, facet_gaps=True, matrix=True):
+                    if p.name not in known and any(fnmatch.fnmatch(p.name, pat)
+                                                   for pat in self.also):
+                        known[p.name] = self.bounded(p)
+        return known
+
     def bounded(self, p: Parameter) -> Parameter:
         """``p`` with the bounds given for it in :attr:`bounds` (within its own)."""
         if p.name not in self.bounds:

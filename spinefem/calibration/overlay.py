@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING, Any
 
 from spinefem.errors import InputError
 
-from .data import CALIBRATION_STAGES
 from .parameters import config_values
 
 if TYPE_CHECKING:
@@ -40,9 +39,8 @@ def provenance_texts(cal: Calibration, mesh: str) -> tuple[dict[str, float], dic
     for r in cal.results:
         if r.objective_best is None:
             continue
-        params = [p for s in CALIBRATION_STAGES for p in cal.parameters_of(s)
-                  if p.name in r.parameters]
-        params.sort(key=lambda p: r.parameters.index(p.name))
+        known = cal.known_parameters()
+        params = [known[name] for name in r.parameters]
         by_name = dict(zip(r.parameters, r.best, strict=True))
         for key, v in config_values(start, params, [by_name[p.name] for p in params]).items():
             values[key] = v

@@ -18,7 +18,7 @@ from typing import Any
 
 from spinefem.validation.acceptance import calibration_checks
 
-from .data import CALIBRATION_STAGES, rom_case
+from .data import rom_case
 from .forward import computed_case
 from .optimiser import Calibration, StageResult
 
@@ -81,8 +81,7 @@ def _stage_lines(cal: Calibration, r: StageResult, path: Path) -> tuple[list[str
     """The section of a fitted stage (and its figure), and the residuals of its best evaluation."""
     lines = ["", f"## Stage {r.stage}", "", "| parameter | start | fitted | bounds |",
              "|---|---|---|---|"]
-    params = {p.name: cal.bounded(p) for s in CALIBRATION_STAGES
-              for p in cal.parameters_of(s)}
+    params = cal.known_parameters()
     for name, a, b in zip(r.parameters, r.initial, r.best, strict=True):
         p = params[name]
         lines.append(f"| {name} [{p.unit}] | {a:.5g} | {b:.5g} | [{p.lo:g}, {p.hi:g}] |")

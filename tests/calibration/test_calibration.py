@@ -169,6 +169,17 @@ def test_also_fits_a_parameter_of_an_earlier_stage_with_a_later_one(tmp_path):
     for later in ("ligaments.slack_SSL", "ligaments.slack_LF", "no.such.*"):
         with pytest.raises(InputError, match="--also"):
             free("LF", [later])
+    # the overlay and the report know the parameter it added
+    c = cal.Calibration(load_config(COARSE), tmp_path / "also_overlay", stages=["LF"],
+                        also=["facets.l4_l5.gap_offset_extension"])
+    assert c.known_parameters()["facets.l4_l5.gap_offset_extension"].hi == 0.5
+    names = [p.name for p in lf]
+    c.results.append(cal.StageResult("LF", names, [1.0, -1.0, 0.2], [1.05, -0.5, 0.0], 1.0, 0.5,
+                                     3, 0, "test", ["test data"]))
+    values, texts = cal.provenance_texts(c, "test mesh")
+    assert values["facets.l4_l5.gap_offset_extension"] == 0.0
+    assert values["ligaments.slack_LF"] == -0.5
+    assert "stage LF" in texts["facets.l4_l5.gap_offset_extension"]
 
 
 def test_matrix_scales_are_parameters_of_the_annulus_stage():
