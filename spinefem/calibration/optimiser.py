@@ -342,13 +342,15 @@ class Calibration:
         """
         known = {p.name: self.bounded(p) for s in CALIBRATION_STAGES
                  for p in self.parameters_of(s)}
-        if self.also:
-            for s in CALIBRATION_STAGES:
-                for p in stage_parameters(s, sector_factors=True, facet_gaps=True, matrix=True):
-                    if p.name not in known and any(fnmatch.fnmatch(p.name, pat)
-                                                   for pat in self.also):
-                        known[p.name] = self.bounded(p)
+        for p in self._also_named(CALIBRATION_STAGES):
+            known.setdefault(p.name, p)
         return known
+
+    def _also_named(self, stages: Sequence[str]) -> list[Parameter]:
+        """The parameters of ``stages`` (every option's) that :attr:`also` names, bounded."""
+        return [self.bounded(p) for s in stages
+                for p in stage_parameters(s, sector_factors=True, facet_gaps=True, matrix=True)
+                if any(fnmatch.fnmatch(p.name, pat) for pat in self.also)]
 
     def bounded(self, p: Parameter) -> Parameter:
         """``p`` with the bounds given for it in :attr:`bounds` (within its own)."""
@@ -383,12 +385,10 @@ class Calibration:
             return []
         earlier = CALIBRATION_STAGES[:list(CALIBRATION_STAGES).index(stage)]
         out = []
-        for before in earlier:
-            for p in stage_parameters(before, sector_factors=True, facet_gaps=True, matrix=True):
-                if p.name not in taken and any(fnmatch.fnmatch(p.name, pat)
-                                               for pat in self.also):
-                    out.append(dataclasses.replace(self.bounded(p), stage=stage))
-                    taken.add(p.name)
+        for p in self._also_named(earlier):
+            if p.name not in taken:
+                out.append(dataclasses.replace(p, stage=stage))
+                taken.add(p.name)
         for pat in self.also:
             if not any(fnmatch.fnmatch(p.name, pat) for p in out):
                 raise InputError(f"--also {pat!r} names no parameter of the stages before "

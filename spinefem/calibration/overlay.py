@@ -36,10 +36,10 @@ def provenance_texts(cal: Calibration, mesh: str) -> tuple[dict[str, float], dic
     values: dict[str, float] = {}
     texts: dict[str, str] = {}
     date = datetime.date.today().isoformat()
+    known = cal.known_parameters()
     for r in cal.results:
         if r.objective_best is None:
             continue
-        known = cal.known_parameters()
         params = [known[name] for name in r.parameters]
         by_name = dict(zip(r.parameters, r.best, strict=True))
         for key, v in config_values(start, params, [by_name[p.name] for p in params]).items():
