@@ -2,7 +2,7 @@
 
     mpirun -n 2 .venv/bin/python benchmarks/refinement.py --out DIR [--refines 1,2]
         [--radial-height 4,8,12] [--force-N 2000] [--segment L4-L5] [--stage intact]
-        [--marks 10] [--config FILE] [--verbose]
+        [--marks 10] [--config FILE] [--previous FILE] [--verbose]
 
 For each refinement (``--refines``: ``mesh.refine``, every division multiplied; or
 ``--radial-height``: the annulus radial and the disc height divisions both set to each value,
@@ -17,12 +17,25 @@ the outer-annulus surface strain (:mod:`spinefem.measures.surface`). Prints a ta
 ``DIR/refinement.json`` (every number and the provenance of each refinement, rewritten after
 each, so a run stopped later keeps the finished ones) and ``DIR/refinement.csv``. The change
 from the coarsest to each finer mesh is printed in percent of the finer value.
+
+``--from-coarser`` (mesh sequencing) starts each refinement after the first from the one
+before it: the coarser swollen and compressed equilibria are interpolated onto the finer mesh
+(``Segment.start_from``: displacements and cell pressures; the vertebrae's six dofs as they
+are), and each load step is solved in one increment from its interpolated state, cut back like
+any other should Newton fail there. The model is elastic without history, so the equilibrium
+is the one the ramp reaches (the two agree to 4e-11 on the coarse mesh's refinements); it saves
+the ramp's increments on fine meshes, where a Newton iteration costs minutes.
+
+``--previous DIR/refinement.json`` starts from the refinements of an earlier run of the same
+case (segment, stage, force, marks), so a fine mesh that needs its own configuration (its MUMPS
+factors out of core, ``[solver] out_of_core = true``) joins the table of the coarser ones.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import sys
 import time
 from pathlib import Path
@@ -73,8 +86,14 @@ def mid_height_quantiles(seg: Any, sectors: Any, values: dict[Any, Any]
 
 
 def run_one(config: Any, segment: str, refine: int, force_N: float,
-            label: str, stage: str = "intact", marks: int = 10) -> dict[str, Any]:
-    """Swell, compress, measure one refinement (collective on COMM_WORLD)."""
+            label: str, stage: str = "intact", marks: int = 10,
+            coarse: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Swell, compress, measure one refinement (collective on COMM_WORLD).
+
+    ``coarse``: the ``states`` of a coarser run (``--from-coarser``), each load step then solved
+    in one increment from the coarser state interpolated. The result keeps its own ``states``
+    (swollen, compressed) under the key ``_states``, for the next refinement.
+    """
     from mpi4py import MPI
 
     from spinefem.measures.disc import DiscMeasures
@@ -82,13 +101,24 @@ def run_one(config: Any, segment: str, refine: int, force_N: float,
     from spinefem.segment import Segment
 
     start = time.perf_counter()
+    if coarse is not None:  # one increment per load step, from the interpolated state
+        config = dataclasses.replace(config, solver=dataclasses.replace(
+            config.solver, initial_increment=1.0), swelling=dataclasses.replace(
+            config.swelling, increment=1.0))
     seg = Segment(config, segment=segment, stage=stage, comm=MPI.COMM_WORLD, refine=refine)
     meas = DiscMeasures(seg)
     sectors = SectorFields(seg)
+    iterations0 = seg.solver.total_iterations
+    if coarse is not None:
+        seg.start_from(coarse["swollen"])
     seg.swell()
+    swollen = seg.field_state()
     ref = meas.snapshot()
+    if coarse is not None:
+        seg.start_from(coarse["compressed"])
     states = seg.compression(force_N, follower=True,
-                             marks=[k / marks for k in range(1, marks + 1)])
+                             marks=[1.0] if coarse is not None else
+                             [k / marks for k in range(1, marks + 1)])
     values = sectors.cell_values()
     measured = sectors.measure(values)
     for lv, secs in mid_height_quantiles(seg, sectors, values).items():
@@ -102,7 +132,12 @@ def run_one(config: Any, segment: str, refine: int, force_N: float,
             "idp_MPa": seg.nucleus_pressure(), "height_loss_mm": meas.height_loss_mm(ref),
             "sectors": measured,
             "annulus_surface_strain_pct": meas.surface_strain_pct(ref),
-            "seconds": time.perf_counter() - start}
+            "newton_iterations": seg.solver.total_iterations - iterations0,
+            "increments": len(seg.solver.records),
+            "factorisations": seg.solver.factorisations,
+            "started_from_coarser": coarse is not None,
+            "seconds": time.perf_counter() - start,
+            "_states": {"swollen": swollen, "compressed": seg.field_state()}}
 
 
 def table(results: list[dict[str, Any]]) -> tuple[list[str], list[list[Any]]]:
@@ -120,6 +155,29 @@ def table(results: list[dict[str, Any]]) -> tuple[list[str], list[list[Any]]]:
                 changes = [100.0 * (b - base[0]) / b if b else float("nan") for b in base[1:]]
                 rows.append([lv, sec, q, *vals, *changes])
     return header, rows
+
+
+def previous_results(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """The results of ``args.previous``, checked to be of the case ``args`` asks for.
+
+    Raises:
+        ValueError: the file cannot be read or holds another case (the message names it).
+
+    """
+    import json
+
+    try:
+        old = json.loads(args.previous.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--previous {args.previous}: cannot read it ({exc}); give the "
+                         "refinement.json of an earlier run") from None
+    want = {"segment": args.segment, "stage": args.stage, "force_N": args.force_N,
+            "marks": args.marks}
+    diff = [f"{k} {old.get(k)!r} (asked {v!r})" for k, v in want.items() if old.get(k) != v]
+    if diff:
+        raise ValueError(f"--previous {args.previous} is another case: {', '.join(diff)}; give "
+                         "the same --segment, --stage, --force-N and --marks")
+    return list(old["results"])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -143,11 +201,26 @@ def main(argv: list[str] | None = None) -> int:
                          "elastic with no history, so fewer marks reach the same state with "
                          "fewer increments on fine meshes)")
     ap.add_argument("--config", default=None)
+    ap.add_argument("--out-of-core-from", type=int, default=0, metavar="N",
+                    help="refinements N and finer keep their MUMPS factors on disk "
+                         "($MUMPS_OOC_TMPDIR; refine 3 does not fit 24 GiB in core); 0: none "
+                         "(default)")
+    ap.add_argument("--from-coarser", action="store_true",
+                    help="start each refinement after the first from the one before it, "
+                         "interpolated, one increment per load step (mesh sequencing)")
+    ap.add_argument("--previous", type=Path, default=None,
+                    help="refinement.json of an earlier run of the same case: its refinements "
+                         "come first in the table (e.g. refine 1 and 2 before a refine 3 run "
+                         "with its factors out of core)")
     ap.add_argument("--verbose", action="store_true",
                     help="log every increment and Newton iteration (rank 0, stderr)")
     args = ap.parse_args(argv)
     if args.marks < 1:
         ap.error(f"--marks {args.marks}: give at least 1 mark")
+    try:
+        results: list[dict[str, Any]] = previous_results(args) if args.previous else []
+    except ValueError as exc:
+        ap.error(str(exc))
     comm = MPI.COMM_WORLD
     if args.verbose:
         import logging
@@ -164,11 +237,25 @@ def main(argv: list[str] | None = None) -> int:
                 config, mesh=dataclasses.replace(config.mesh, divisions=div, refine=1)), 1))
     else:
         runs = [(f"refine_{r}", config, int(r)) for r in args.refines.split(",")]
+    if args.out_of_core_from > 0:
+        ooc = dataclasses.replace(config.solver, out_of_core=True)
+        runs = [(label, dataclasses.replace(cfg, solver=ooc) if refine >= args.out_of_core_from
+                 else cfg, refine) for label, cfg, refine in runs]
     if comm.rank == 0:
         args.out.mkdir(parents=True, exist_ok=True)
-    results: list[dict[str, Any]] = []
+    if args.from_coarser and args.previous:
+        ap.error("--from-coarser needs the coarser states in this run: give its refinements "
+                 "in --refines instead of --previous")
+    done = {r["label"] for r in results}
+    coarse = None
     for label, cfg, refine in runs:
-        res = run_one(cfg, args.segment, refine, args.force_N, label, args.stage, args.marks)
+        if label in done:
+            continue
+        res = run_one(cfg, args.segment, refine, args.force_N, label, args.stage, args.marks,
+                      coarse=coarse)
+        states = res.pop("_states")
+        coarse = states if args.from_coarser else None
+        gc.collect()  # the finished model's factors go before the next is built
         res["provenance"] = provenance(cfg, mesh={"dofs": res["dofs"], "refine": refine,
                                                   "divisions": res["divisions"]})
         results.append(res)

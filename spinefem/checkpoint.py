@@ -23,6 +23,12 @@ A file is written under a temporary name, then renamed, so a killed run leaves e
 state or the new one. A state can be loaded only by a model of the same configuration on the
 same number of ranks.
 
+A field state (:func:`field_state`) is the displacement-pressure field w and the body dofs
+themselves, not z: it can start a model of the same segment on another mesh
+(:func:`start_from`), interpolated, as a finer mesh starts from the equilibrium of a coarser
+one (mesh sequencing): Newton then converges from there in a few iterations, where a ramp
+from the reference state takes many increments.
+
 A mark state (:func:`save_mark_state`) is such a directory with, beside it, arrays of each rank
 that the continuation of a study's case needs besides the model state.
 """
@@ -34,7 +40,7 @@ import zipfile
 import zlib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from mpi4py import MPI
 
@@ -45,8 +51,9 @@ from spinefem.errors import InputError
 if TYPE_CHECKING:
     from spinefem.segment import Segment
 
-__all__ = ["checkpoint", "damaged_state_error", "load_mark_state", "load_state", "restore",
-           "save_mark_state", "save_state", "unreadable_state"]
+__all__ = ["FieldState", "checkpoint", "damaged_state_error", "field_state", "load_mark_state",
+           "load_state", "restore", "save_mark_state", "save_state", "start_from",
+           "unreadable_state"]
 
 
 def checkpoint(seg: Segment) -> Any:
@@ -59,6 +66,63 @@ def restore(seg: Segment, saved: Any) -> None:
     saved.copy(seg.solver.z)
     seg.solver.restore()
     seg.solver.load_factor = 0.0
+
+
+class FieldState(NamedTuple):
+    """A converged state as fields: w (a copy, on its own mesh) and every body's six dofs."""
+
+    w: Any
+    q: dict[str, np.ndarray]
+
+
+def field_state(seg: Segment) -> FieldState:
+    """The current state of ``seg`` as fields, for :func:`start_from` on another mesh."""
+    return FieldState(seg.coupling.w.copy(),
+                      {k: v.copy() for k, v in seg.coupling.q_by_body.items()})
+
+
+def start_from(seg: Segment, state: FieldState, padding: float = 1.0) -> None:
+    """Set the unknowns of ``seg`` to ``state`` of another mesh, interpolated (collective).
+
+    Each sub-space of W (the displacement, the cell pressure) is interpolated on its own into
+    the cells of ``seg``; the slave displacements then follow the body dofs of ``state`` and
+    the Dirichlet dofs their values (:meth:`RigidCoupling.initial_vector`). Points of ``seg``'s
+    mesh up to ``padding`` (mm) outside the other mesh (a finer mesh's curved outline passes
+    outside a coarser one's polygon) take the values of the nearest cell. Nothing else changes:
+    the loads, the swelling and the body dof modes are the caller's, and the state is not an
+    equilibrium of ``seg`` until a solve makes it one.
+    """
+    from dolfinx import fem
+
+    w_to, w_from = seg.coupling.w, state.w
+    if w_to.function_space.num_sub_spaces != w_from.function_space.num_sub_spaces:
+        raise InputError("start_from: the state has another element (mesh.element) than the "
+                         "model; give a state of the same configuration on another mesh")
+    if set(state.q) != set(seg.bodies):
+        raise InputError(f"start_from: the state's bodies {sorted(state.q)} are not the model's "
+                         f"{sorted(seg.bodies)}; give a state of the same segment")
+    mesh = w_to.function_space.mesh
+    cells = np.arange(mesh.topology.index_map(mesh.topology.dim).size_local, dtype=np.int32)
+    spaces = range(w_to.function_space.num_sub_spaces) or [None]
+    for i in spaces:
+        V_to, to_map = (w_to.function_space, None) if i is None else \
+            w_to.function_space.sub(i).collapse()
+        V_from, from_map = (w_from.function_space, None) if i is None else \
+            w_from.function_space.sub(i).collapse()
+        u_from = fem.Function(V_from)
+        u_from.x.array[:] = w_from.x.array if from_map is None else w_from.x.array[from_map]
+        u_to = fem.Function(V_to)
+        data = fem.create_interpolation_data(V_to, V_from, cells, padding=padding)
+        u_to.interpolate_nonmatching(u_from, cells, data)
+        if to_map is None:
+            w_to.x.array[:] = u_to.x.array
+        else:
+            w_to.x.array[to_map] = u_to.x.array
+    w_to.x.scatter_forward()
+    z = seg.coupling.initial_vector(state.q)
+    z.copy(seg.solver.z)
+    z.destroy()
+    seg.solver.restore()
 
 
 def _rank_file(seg: Segment) -> str:

@@ -397,6 +397,19 @@ class Segment:
         """Return the model to a state taken by :meth:`checkpoint` (collective)."""
         state_io.restore(self, checkpoint)
 
+    def field_state(self) -> state_io.FieldState:
+        """The current state as fields (w and the body dofs), to start a model on another mesh."""
+        return state_io.field_state(self)
+
+    def start_from(self, state: state_io.FieldState) -> None:
+        """Set the unknowns to ``state`` of another mesh, interpolated (collective).
+
+        Mesh sequencing: a finer model started from a coarser one's equilibrium and solved in
+        one increment to the same loads converges in a few Newton iterations
+        (:func:`spinefem.checkpoint.start_from`).
+        """
+        state_io.start_from(self, state)
+
     def save_state(self, directory: str | Path) -> None:
         """Write the converged state to ``directory`` for :meth:`load_state` (collective).
 

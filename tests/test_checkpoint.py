@@ -60,3 +60,51 @@ def test_a_state_without_follower_magnitudes_loads_and_leaves_them(swollen, comm
     for name, body in swollen.bodies.items():
         assert list(fresh.bodies[name].modes) == list(body.modes)
         np.testing.assert_array_equal(fresh.bodies[name].values, body.values)
+
+
+def _compressed(refine: int, start=None):
+    """The coarse disc stage at ``refine``, swollen, then under a 1000 N follower load.
+
+    ``start``: (swollen, compressed) field states of another mesh: each load step is then
+    solved in one increment from that state interpolated (mesh sequencing).
+    """
+    import dataclasses
+
+    from mpi4py import MPI
+
+    config = load_config(COARSE)
+    if start is not None:
+        config = dataclasses.replace(config, solver=dataclasses.replace(
+            config.solver, initial_increment=1.0))
+    seg = Segment(config, segment="L4-L5", stage="disc", comm=MPI.COMM_WORLD, refine=refine)
+    if start is not None:
+        seg.start_from(start[0])
+    seg.swell()
+    swollen = seg.field_state()
+    if start is not None:
+        seg.start_from(start[1])
+    seg.compression(1000.0, follower=True)
+    return seg, (swollen, seg.field_state())
+
+
+def test_a_finer_mesh_started_from_a_coarser_equilibrium_reaches_the_ramps():
+    coarse, states = _compressed(1)
+    ramped, _ = _compressed(2)
+    sequenced, _ = _compressed(2, start=states)
+    assert sequenced.dofs == ramped.dofs > coarse.dofs
+    for name, q in ramped.coupling.q_by_body.items():
+        np.testing.assert_allclose(sequenced.coupling.q_by_body[name], q, rtol=0, atol=1e-9)
+    for lv, p in ramped.nucleus_pressure().items():
+        assert sequenced.nucleus_pressure()[lv] == pytest.approx(p, rel=1e-8)
+    # one increment per load step from the interpolated state, against the ramp's
+    assert len(sequenced.solver.records) == 2 < len(ramped.solver.records)
+    assert sequenced.solver.total_iterations < ramped.solver.total_iterations
+
+
+def test_a_field_state_of_another_segment_is_refused(swollen):
+    from spinefem.checkpoint import FieldState
+    from spinefem.errors import InputError
+
+    state = swollen.field_state()
+    with pytest.raises(InputError, match="bodies"):
+        swollen.start_from(FieldState(state.w, {"L3": np.zeros(6), **state.q}))
