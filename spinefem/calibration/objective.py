@@ -10,7 +10,10 @@ pressures weigh alike::
     f = (1/N_rom) sum r_rom^2 + w_p (1/N_p) sum r_p^2
 
 (``norm="max"``, ``--objective max``: the largest squared residual of each sum instead of the
-mean, so that the worst point is what the fit lowers) over every ROM point of the stage and the
+mean, so that the worst point is what the fit lowers; ``norm="excess"``, ``--objective
+excess``: the mean of max(r^2, 1) - 1, what the points outside their tolerance exceed it by,
+plus ``EXCESS_TIE`` times the mean r^2, so that the fit counts the misses as the acceptance
+does and, among fits that meet the same points, prefers the one nearer the medians) over every ROM point of the stage and the
 nucleus pressure targets: under flexion moments (read along the flexion ramp), under a 2000 N
 follower load (``compression_2000N_nucleus_pressure``) and unloaded after the swelling pre-step
 (``unloaded_lying_prone``). A model value that is not finite counts as a residual of 10; each
@@ -60,8 +63,18 @@ def _residual(model: float, experiment: float, tolerance: tuple[float, float]
 
 #: How the squared relative errors of a stage are combined: their mean (least squares), or their
 #: maximum (minimax: the worst point, as acceptance tests such as "every direction within 20 %"
-#: judge a fit).
-NORMS = ("mean", "max")
+#: judge a fit), or their excess over the tolerances (the misses, as a count of points within
+#: tolerance judges a fit).
+NORMS = ("mean", "max", "excess")
+#: weight of the least-squares term in ``norm="excess"``: it only orders fits whose misses
+#: beyond the tolerances are alike (a point at 1.1 tolerances outweighs ten at the median's 0.3)
+EXCESS_TIE = 0.01
+
+
+def _excess(squares: Sequence[float]) -> float:
+    """The ``excess`` combination of squared residuals (module docstring)."""
+    sq = np.asarray(squares, dtype=float)
+    return float(np.mean(np.maximum(sq, 1.0) - 1.0) + EXCESS_TIE * np.mean(sq))
 
 
 def extrapolated_rotation_at(moments: Sequence[float], rotations: Sequence[float],
@@ -99,9 +112,8 @@ def objective(results: Sequence[dict[str, Any]], data: StageData, pressure_weigh
     """
     if norm not in NORMS:
         raise InputError(f"--objective {norm!r} is not one of {', '.join(NORMS)}")
-    combine: Callable[[list[float]], Any] = np.mean
-    if norm != "mean":
-        combine = np.max
+    combine: Callable[[list[float]], Any] = {"mean": np.mean, "max": np.max,
+                                              "excess": _excess}[norm]
     by_case = {r["case"]: r for r in results}
     rows: list[dict[str, Any]] = []
     rom_sq, p_sq = [], []

@@ -84,9 +84,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--one-side", action="store_true",
                         help="compute lateral bending and axial rotation to the left only and "
                              "use it for both sides (the model is left-right symmetric)")
-    parser.add_argument("--objective", choices=("mean", "max"), default="mean",
-                        help="combine the squared relative errors by their mean (least squares, "
-                             "default) or their maximum (the worst point: minimax)")
+    parser.add_argument("--objective", choices=("mean", "max", "excess"), default="mean",
+                        help="combine the squared misses (in tolerances) by their mean (least "
+                             "squares, default), their maximum (the worst point: minimax) or "
+                             "their excess over the tolerances (the points outside them, as the "
+                             "step-wise acceptance counts; ties broken by least squares)")
     parser.add_argument("--pressure-weight", type=float, default=1.0,
                         help="weight of the pressure misfit against the ROM misfit (default 1)")
     parser.add_argument("--increments", type=int, default=16,

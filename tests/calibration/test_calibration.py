@@ -281,6 +281,13 @@ def test_objective_mean_or_max_of_the_squared_misses_in_tolerances():
     assert [r["residual"] for r in rows] == pytest.approx([0.8, -0.4])
     assert f_mean == pytest.approx((0.64 + 0.16) / 2)
     assert f_max == pytest.approx(0.64)
+    # both within their tolerance: the excess is only the tie-break
+    f_excess, _ = cal.objective(results, data, norm="excess")
+    assert f_excess == pytest.approx(0.01 * (0.64 + 0.16) / 2)
+    # flexion at 7.5 deg (residual 2): (4 - 1) / 2 beyond the tolerances
+    beyond = [dict(results[0], rotation_deg=[3.0, 7.5]), results[1]]
+    f_excess, _ = cal.objective(beyond, data, norm="excess")
+    assert f_excess == pytest.approx(1.5 + 0.01 * (4.0 + 0.16) / 2)
     # small rotations: the tolerance is 0.5 deg
     small = cal.StageData("intact", (RomPoint("L4-L5", "flexion", "intact", 10.0, 1.0, "t"),))
     _, (row,) = cal.objective([{"case": "rom:flexion", "moment_Nm": [10.0],
