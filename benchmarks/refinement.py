@@ -92,7 +92,8 @@ def run_one(config: Any, segment: str, refine: int, force_N: float,
 
     ``coarse``: the ``states`` of a coarser run (``--from-coarser``), each load step then solved
     in one increment from the coarser state interpolated. The result keeps its own ``states``
-    (swollen, compressed) under the key ``_states``, for the next refinement.
+    (swollen, compressed) under the key ``_states``, for the next refinement, and the
+    configuration it ran with under ``_config``.
     """
     from mpi4py import MPI
 
@@ -137,7 +138,8 @@ def run_one(config: Any, segment: str, refine: int, force_N: float,
             "factorisations": seg.solver.factorisations,
             "started_from_coarser": coarse is not None,
             "seconds": time.perf_counter() - start,
-            "_states": {"swollen": swollen, "compressed": seg.field_state()}}
+            "_states": {"swollen": swollen, "compressed": seg.field_state()},
+            "_config": config}
 
 
 def table(results: list[dict[str, Any]]) -> tuple[list[str], list[list[Any]]]:
@@ -253,10 +255,10 @@ def main(argv: list[str] | None = None) -> int:
             continue
         res = run_one(cfg, args.segment, refine, args.force_N, label, args.stage, args.marks,
                       coarse=coarse)
-        states = res.pop("_states")
+        states, used = res.pop("_states"), res.pop("_config")
         coarse = states if args.from_coarser else None
         gc.collect()  # the finished model's factors go before the next is built
-        res["provenance"] = provenance(cfg, mesh={"dofs": res["dofs"], "refine": refine,
+        res["provenance"] = provenance(used, mesh={"dofs": res["dofs"], "refine": refine,
                                                   "divisions": res["divisions"]})
         results.append(res)
         if comm.rank == 0:
