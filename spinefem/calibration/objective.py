@@ -13,11 +13,12 @@ pressures weigh alike::
 mean, so that the worst point is what the fit lowers; ``norm="excess"``, ``--objective
 excess``: the mean of max(r^2, 1) - 1, what the points outside their tolerance exceed it by,
 plus ``EXCESS_TIE`` times the mean r^2, so that the fit counts the misses as the acceptance
-does and, among fits that meet the same points, prefers the one nearer the medians) over every ROM point of the stage and the
-nucleus pressure targets: under flexion moments (read along the flexion ramp), under a 2000 N
-follower load (``compression_2000N_nucleus_pressure``) and unloaded after the swelling pre-step
-(``unloaded_lying_prone``). A model value that is not finite counts as a residual of 10; each
-squared residual is capped at 100. The residual table also gives the relative error.
+does and, among fits that meet the same points, prefers the one nearer the medians) over every
+ROM point of the stage and the nucleus pressure targets: under flexion moments (read along the
+flexion ramp), under a 2000 N follower load (``compression_2000N_nucleus_pressure``) and
+unloaded after the swelling pre-step (``unloaded_lying_prone``). A model value that is not
+finite counts as a residual of 10; each squared residual is capped at 100. The residual table
+also gives the relative error.
 
 A ROM point with its own tolerance (the L5-S1 data: one standard deviation) is judged by that.
 The model rotation at a target moment is read from the rotation-control curve of its direction
@@ -112,8 +113,9 @@ def objective(results: Sequence[dict[str, Any]], data: StageData, pressure_weigh
     """
     if norm not in NORMS:
         raise InputError(f"--objective {norm!r} is not one of {', '.join(NORMS)}")
-    combine: Callable[[list[float]], Any] = {"mean": np.mean, "max": np.max,
-                                              "excess": _excess}[norm]
+    combines: dict[str, Callable[[list[float]], Any]] = {"mean": np.mean, "max": np.max,
+                                                         "excess": _excess}
+    combine = combines[norm]
     by_case = {r["case"]: r for r in results}
     rows: list[dict[str, Any]] = []
     rom_sq, p_sq = [], []
