@@ -88,9 +88,9 @@ def start_from(seg: Segment, state: FieldState, padding: float = 1.0) -> None:
     the cells of ``seg``; the slave displacements then follow the body dofs of ``state`` and
     the Dirichlet dofs their values (:meth:`RigidCoupling.initial_vector`). Points of ``seg``'s
     mesh up to ``padding`` (mm) outside the other mesh (a finer mesh's curved outline passes
-    outside a coarser one's polygon) take the values of the nearest cell. Nothing else changes:
-    the loads, the swelling and the body dof modes are the caller's, and the state is not an
-    equilibrium of ``seg`` until a solve makes it one.
+    outside a coarser one's polygon) are evaluated in the cell found nearby, extrapolated.
+    Nothing else changes: the loads, the swelling and the body dof modes are the caller's, and
+    the state is not an equilibrium of ``seg`` until a solve makes it one.
     """
     from dolfinx import fem
 
