@@ -219,6 +219,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.marks < 1:
         ap.error(f"--marks {args.marks}: give at least 1 mark")
+    if args.from_coarser and args.previous:
+        ap.error("--from-coarser needs the coarser states in this run: give its refinements "
+                 "in --refines instead of --previous")
     try:
         results: list[dict[str, Any]] = previous_results(args) if args.previous else []
     except ValueError as exc:
@@ -245,9 +248,6 @@ def main(argv: list[str] | None = None) -> int:
                  else cfg, refine) for label, cfg, refine in runs]
     if comm.rank == 0:
         args.out.mkdir(parents=True, exist_ok=True)
-    if args.from_coarser and args.previous:
-        ap.error("--from-coarser needs the coarser states in this run: give its refinements "
-                 "in --refines instead of --previous")
     done = {r["label"] for r in results}
     coarse = None
     for label, cfg, refine in runs:
