@@ -135,7 +135,9 @@ def objective(results: Sequence[dict[str, Any]], data: StageData, pressure_weigh
         model = extrapolated_rotation_at(res.get("moment_Nm", []), res.get("rotation_deg", []),
                                          p.moment_Nm)
         tol = (data.rom_tolerance_deg[i], 0.0) if data.rom_tolerance_deg else ROM_TOLERANCE
-        extra = {"preload_N": data.preload_of(i)} if data.preload_of(i) else {}
+        extra: dict[str, float] = {"preload_N": data.preload_of(i)} if data.preload_of(i) else {}
+        if data.rom_tolerance_deg:
+            extra["sd_deg"] = data.rom_tolerance_deg[i]
         rom_sq.append(add("rom", p.direction, p.moment_Nm, p.rotation_deg, model, tol,
                           p.source, **extra))
     for q in data.moment_pressures:

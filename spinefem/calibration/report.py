@@ -110,7 +110,8 @@ def write_report(cal: Calibration, path: Path, mesh: str, extra: Sequence[str] =
 
     lines = [f"# spinefem calibration ({datetime.date.today().isoformat()})", "",
              f"Mesh: {mesh}. Budget {cal.budget} evaluations per stage; objective: {cal.norm} "
-             "of the squared ROM misses in tolerances (max(0.5 deg, 25 %)) + pressure weight "
+             "of the squared ROM misses in tolerances (max(0.5 deg, 25 %); one SD at L5-S1) + "
+             "pressure weight "
              f"x {cal.norm} of the squared pressure misses in tolerances (max(0.05 MPa, 30 %)); "
              "a residual within +-1 meets its target.",
              *extra, "", "## Stages", "",

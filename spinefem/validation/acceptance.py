@@ -352,8 +352,8 @@ def calibration_checks(rows_by_stage: dict[str, list[dict[str, Any]]]
     ``rows_by_stage``: the residuals of the best evaluation of each stage
     (:func:`spinefem.calibration.objective.objective`). A ROM row or a pressure under a moment
     is met within its tolerance (the step-wise acceptance: max(0.5 deg, 25 %), max(0.05 MPa,
-    30 %)); the pressure under 2000 N by the experiment's mean +- SD, the unloaded pressure by
-    :data:`UNLOADED_PRESSURE_MPA`.
+    30 %); a point with its own SD, as at L5-S1, within 1 SD); the pressure under 2000 N by
+    the experiment's mean +- SD, the unloaded pressure by :data:`UNLOADED_PRESSURE_MPA`.
     """
     from spinefem.validation.stepwise import IDP_ABS_MPA, IDP_REL, ROM_ABS_DEG, ROM_REL
 
@@ -365,6 +365,8 @@ def calibration_checks(rows_by_stage: dict[str, list[dict[str, Any]]]
                 unit, tol = (("deg", f"max({ROM_ABS_DEG:g} deg, {100 * ROM_REL:.0f} %)")
                              if rom else
                              ("MPa", f"max({IDP_ABS_MPA:g} MPa, {100 * IDP_REL:.0f} %)"))
+                if rom and r.get("sd_deg"):
+                    tol = f"1 SD ({r['sd_deg']:.3g} deg)"
                 ok = math.isfinite(r["model"]) and abs(r.get("residual", math.inf)) <= 1.0
                 what = "ROM" if rom else "pressure"
                 out.append((f"{stage} {what} {r['direction']} at {r['moment_Nm']:g} N*m within "

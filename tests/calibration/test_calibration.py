@@ -404,9 +404,11 @@ def test_acceptance_checks_of_a_calibration_use_the_tolerances():
                       "relative_error": 1.1, "residual": 2.2},
                      {"kind": "pressure", "direction": "compression", "moment_Nm": None,
                       "experiment": 1.74, "sd": 0.52, "model": 1.5, "relative_error": -0.14,
-                      "residual": -0.46}]}
+                      "residual": -0.46}],
+            "L5-S1": [{**rom("flexion", 10.0, -1.02), "sd_deg": 2.19}]}
     checks = calibration_checks(rows)
-    assert [c[2] for c in checks] == ["met", "NOT met", "met", "NOT met", "met"]
+    assert [c[2] for c in checks] == ["met", "NOT met", "met", "NOT met", "met", "NOT met"]
+    assert checks[5][0] == "L5-S1 ROM flexion at 10 N*m within 1 SD (2.19 deg) of 5 deg"
     assert checks[0][0] == "disc ROM flexion at 5 N*m within max(0.5 deg, 25 %) of 5 deg"
     assert checks[2][0] == ("disc pressure flexion at 5 N*m within max(0.05 MPa, 30 %) of "
                             "0.2 MPa")
