@@ -6,7 +6,8 @@ a follower preload where the data has one) and, with pressure targets, one press
 for the L5-S1 stage) is swollen once per rank group and evaluation, and each case starts from
 that swollen neutral state:
 
-- ``("rom", case)``: the preload if any, then rotation control to a limit well beyond the
+- ``("rom", case)``: the preload if any (its equilibrium the neutral position the rotations
+  are measured from), then rotation control to a limit well beyond the
   largest target rotation, the reaction moment, the level's rotation and its nucleus pressure
   read out at each increment, stopped once the largest target moment is reached. Rotation
   control converges in a few Newton iterations per increment; pure moment control from the
@@ -176,8 +177,10 @@ def _neutral_segment(config: Any, data: StageData, comm: Any, cache: dict[str, A
         swell = seg.swell()
         cache["unloaded"] = swell[-1].idp_MPa.get(data.level) if swell else None
         cache["neutral"] = seg.checkpoint()
+        cache["neutral_rotations"] = {lv: r.copy() for lv, r in seg.neutral.items()}
     seg = cache["segment"]
     seg.restore(cache["neutral"])
+    seg.neutral = {lv: r.copy() for lv, r in cache["neutral_rotations"].items()}
     for f in seg.followers:
         f.magnitude = 0.0
     return seg
@@ -187,10 +190,12 @@ def _rom_case(seg: Any, case: str, data: StageData, increments: int,
               out: dict[str, Any]) -> None:
     """Rotation control of ROM ``case`` until its largest target moment (curve into ``out``).
 
-    A preload is applied first as a follower compression and held. The curve: moment (N*m),
-    rotation of ``data.level`` (deg) and its nucleus pressure (MPa; None without a nucleus) at
-    each converged increment. The rotation limit is the level's largest target rotation times
-    the number of levels of the segment, with a margin.
+    A preload is applied first as a follower compression and held; its equilibrium is the
+    neutral position the rotations are measured from, as in the ROM study (and in Panjabi et
+    al.'s tests). The curve: moment (N*m), rotation of ``data.level`` (deg) and its nucleus
+    pressure (MPa; None without a nucleus) at each converged increment. The rotation limit is
+    the level's largest target rotation times the number of levels of the segment, with a
+    margin.
     """
     from spinefem.names import primary_index, segment_levels
 
@@ -220,6 +225,7 @@ def _rom_case(seg: Any, case: str, data: StageData, increments: int,
     limit = min(45.0, levels * _max_rotation(pts)) if pts else 20.0
     if preload > 0.0:
         seg.compression(preload, follower=True)
+        seg.set_neutral()
     try:
         seg.rotation(direction, limit, marks=[i / increments for i in range(1, increments)],
                      callback=progress)

@@ -568,6 +568,40 @@ def test_a_mirrored_case_is_run_to_the_moments_of_the_side_it_stands_for():
     assert max(res["rotation_deg"]) == pytest.approx(4.0, rel=1e-6)
 
 
+def test_a_preloaded_case_is_measured_from_the_preloaded_neutral():
+    """As in the ROM study and Panjabi's tests: the preload's own rotation is not ROM."""
+    from spinefem.io.experiments import RomPoint
+    from spinefem.segment import Segment
+
+    # a stiff contact at the tip of the inferior articular process: the 100 N preload turns
+    # the level by itself
+    config = cal.config_set(load_config(COARSE), {"facets.l5_s1.extension": 5000.0,
+                                                  "facets.l5_s1.gap_offset_extension": -0.4})
+    comm = MPI.COMM_WORLD
+    seg = Segment(config, segment="L5-S1", stage="intact", comm=comm)
+    seg.swell()
+    seg.compression(100.0, follower=True)
+    offset = float(seg.level_rotation_deg("L5-S1")[1])
+    assert abs(offset) > 0.2
+    # flexion with the preload, then extension without: on one rank the case without runs
+    # after the preloaded one on the same model and starts again from the swollen neutral
+    points = tuple(RomPoint("L5-S1", d, "intact", 2.0, 1.0, "t") for d in ("flexion",
+                                                                          "extension"))
+    data = cal.StageData("L5-S1", points, segment="L5-S1", level="L5-S1",
+                         rom_preload_N=(100.0, 0.0), rom_tolerance_deg=(0.5, 0.5))
+    results = cal.evaluate_cases(config, "L5-S1", data, increments=4, comm=comm)
+    assert [r["case"] for r in results] == ["rom:flexion+100N", "rom:extension"]
+    for res in results:
+        assert res["ok"] and len(res["rotation_deg"]) >= 2
+        # the rotation limit max(4, 1.6 x 1.0) deg with marks every 1 deg, prescribed from
+        # the neutral and measured from there: the first mark reads 1 deg (not 1 deg plus
+        # the preload's rotation), the steps before it a fraction of it
+        rotations = res["rotation_deg"]
+        marks = [i for i, r in enumerate(rotations) if r == pytest.approx(1.0, abs=1e-3)]
+        assert marks, rotations
+        assert all(0.0 < r < 1.0 for r in rotations[:marks[0]])
+
+
 class _LinearModel(cal.Calibration):
     """A calibration whose model of one ROM point is ``gain * x + shift`` (no FE solve)."""
 
