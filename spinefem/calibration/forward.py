@@ -177,10 +177,9 @@ def _neutral_segment(config: Any, data: StageData, comm: Any, cache: dict[str, A
         swell = seg.swell()
         cache["unloaded"] = swell[-1].idp_MPa.get(data.level) if swell else None
         cache["neutral"] = seg.checkpoint()
-        cache["neutral_rotations"] = {lv: r.copy() for lv, r in seg.neutral.items()}
     seg = cache["segment"]
     seg.restore(cache["neutral"])
-    seg.neutral = {lv: r.copy() for lv, r in cache["neutral_rotations"].items()}
+    seg.set_neutral()  # the swollen state again (a preloaded case moves the neutral)
     for f in seg.followers:
         f.magnitude = 0.0
     return seg
